@@ -1,0 +1,93 @@
+"""Label painting and augmentation alignment."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fsg.geometry import GraspRectangle, angle_difference
+from fsg.train.augment import apply_transform, augment, similarity_matrix
+from fsg.train.labels import compact_polygon, paint_labels
+
+
+def recover(maps):
+    """Centre, angle and width of the single painted region (mean over the quality mask)."""
+    m = maps["quality"] > 0.5
+    ys, xs = np.nonzero(m)
+    ang = 0.5 * math.atan2(maps["sin2"][m].mean(), maps["cos2"][m].mean())
+    return xs.mean(), ys.mean(), ang, maps["width"][m].mean() * 150.0, m.sum()
+
+
+def test_paint_single_rectangle_values_and_region():
+    r = GraspRectangle.from_grasp(150, 120, math.radians(30), 60, 30)
+    maps = paint_labels([r], heights_m=[0.05])
+    x, y, ang, w, area = recover(maps)
+    assert abs(x - 150) < 1 and abs(y - 120) < 1
+    assert angle_difference(ang, math.radians(30)) < 1e-4
+    assert abs(w - 60) < 1e-3
+    assert abs(area - 60 / 3 * 30) < 0.1 * 600  # the centre third of the opening
+    np.testing.assert_allclose(maps["height"][maps["quality"] > 0], 0.05 / 0.2, rtol=1e-6)
+    # nothing painted outside the compact polygon
+    outside = maps["quality"] == 0
+    for k in ("cos2", "sin2", "width", "height"):
+        assert not maps[k][outside].any()
+
+
+def test_width_and_height_clipped_and_height_map():
+    r = GraspRectangle.from_grasp(100, 100, 0.0, 400, 20)  # wider than the 150 px scale
+    hm = np.full((300, 300), 0.5, np.float32)  # taller than the 0.2 m scale
+    maps = paint_labels([r], height_map_m=hm)
+    q = maps["quality"] > 0
+    assert maps["width"][q].max() == 1.0 and maps["height"][q].max() == 1.0
+    with pytest.raises(ValueError, match="heights_m"):
+        paint_labels([r], heights_m=[0.1, 0.2])
+
+
+def test_compact_polygon_is_centre_third():
+    r = GraspRectangle.from_grasp(0, 0, 0.0, 90, 10)
+    p = compact_polygon(r)
+    assert np.isclose(np.ptp(p[:, 0]), 30) and np.isclose(np.ptp(p[:, 1]), 10)
+
+
+@pytest.mark.parametrize("rot_deg", [0.0, 35.0, 90.0, -120.0])
+def test_rotation_keeps_labels_aligned_with_image(rot_deg):
+    """Draw a bar, put a grasp across it, rotate everything, recover the grasp from the maps."""
+    size = (300, 300)
+    rgb = np.zeros((300, 300, 3), np.uint8)
+    depth = np.full((300, 300), 1.0, np.float32)
+    # a bar along image x at (150, 130), 80 long, 24 thick; the grasp closes across it (theta = 90 deg)
+    rgb[118:142, 110:190] = 255
+    depth[118:142, 110:190] = 0.95
+    rect = GraspRectangle.from_grasp(150, 130, math.pi / 2, 40, 20)
+    M = similarity_matrix(size, math.radians(rot_deg), 1.1, (7.0, -5.0))
+    rgb_t, depth_t, rects_t, _ = apply_transform(M, rgb, depth, [rect])
+    maps = paint_labels(rects_t)
+    x, y, ang, w, _ = recover(maps)
+    # expected centre = M applied to (150, 130); expected angle rotated CCW by rot
+    cx, cy = M @ np.array([150, 130, 1.0])
+    assert abs(x - cx) < 1.0 and abs(y - cy) < 1.0
+    assert angle_difference(ang, math.pi / 2 + math.radians(rot_deg)) < math.radians(1)
+    assert abs(w - 44) < 0.5  # zoom 1.1
+    # the image moved with the labels: the grasp centre lies on the bar, and the closing line
+    # crosses the bar (bright at the centre, dark 30 px away along the closing direction)
+    assert rgb_t[int(round(y)), int(round(x))].min() > 200 and depth_t[int(round(y)), int(round(x))] < 0.96
+    u = np.array([math.cos(ang), -math.sin(ang)])
+    px, py = np.round(np.array([x, y]) + 30 * u).astype(int)
+    assert rgb_t[py, px].max() < 50
+    # along the jaw direction (the bar axis) it stays bright
+    v = np.array([math.sin(ang), math.cos(ang)])
+    px, py = np.round(np.array([x, y]) + 25 * v).astype(int)
+    assert rgb_t[py, px].min() > 200
+
+
+def test_random_augment_is_seeded_and_moves_extra_maps():
+    rgb = np.random.default_rng(0).integers(0, 255, (300, 300, 3), dtype=np.uint8)
+    depth = np.ones((300, 300), np.float32)
+    hm = np.zeros((300, 300), np.float32)
+    hm[140:160, 140:160] = 0.05
+    r = GraspRectangle.from_grasp(150, 150, 0.3, 30, 15)
+    a = augment(np.random.default_rng(5), rgb, depth, [r], [hm])
+    b = augment(np.random.default_rng(5), rgb, depth, [r], [hm])
+    assert np.array_equal(a[0], b[0]) and np.allclose(a[2][0].points, b[2][0].points)
+    cx, cy = a[2][0].center
+    assert a[3][0][int(round(cy)), int(round(cx))] == pytest.approx(0.05)
