@@ -1,0 +1,47 @@
+# Two commands on a fresh machine with Python 3.11: `make run` and `make test`.
+PYTHON ?= python3.11
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+STAMP  := $(VENV)/.installed
+PYTEST := $(PY) -m pytest
+CELL   ?= cell1
+PORT   ?= 8000
+
+.PHONY: venv run test test-slow lint bench models data clean
+
+$(STAMP): pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (set PYTHON=...)"; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	# torch 2.13.0 (CPU build) first, pinned, so nothing pulls a CUDA build.
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e '.[train,sim,ur,dev]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+run: $(STAMP)
+	$(PY) -m fsg.cli cell --cell $(CELL) --port $(PORT)
+
+test: $(STAMP)
+	$(PYTEST) -q -x --durations=15
+
+test-slow: $(STAMP)
+	$(PYTEST) -q -m slow
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check shared services tests
+
+bench: $(STAMP)
+	$(PY) -m fsg.cli bench all --reduced --out bench-results
+
+data: $(STAMP)
+	$(PY) -m fsg.cli data generate --out data/train --split train --scenes 2000 --seed 1
+	$(PY) -m fsg.cli data generate --out data/test --split test --scenes 500 --seed 2
+
+models: $(STAMP)
+	bash scripts/make_models.sh
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -1,0 +1,162 @@
+"""Network maps -> ranked grasps (paper Eqs. 5-7), shared by the service and `fsg eval`.
+
+Q is Gaussian-smoothed; local maxima (within `plateau_tol` of the neighbourhood maximum) are
+grouped by connected-component labelling and each component gives one grasp at its geometric
+centre; grasps are ranked by smoothed quality and kept `min_distance` pixels apart. Angle =
+0.5 * atan2(sin 2theta, cos 2theta) (DESIGN.md convention), width = W * width_scale_px, height
+h* = H * height_scale_m (metres above the table), each read around the grasp centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .geometry import (
+    CameraIntrinsics,
+    PinholeCamera,
+    PixelGrasp,
+    TablePlane,
+    WorldGrasp,
+    pixel_grasp_to_world,
+)
+from .preprocess import Roi
+from .primitives import HandConstants, PrimitiveChoice, select_primitive
+
+DEFAULT_OUTPUT_SPEC = {"width_scale_px": 150.0, "height_scale_m": 0.2}
+DEFAULT_POSTPROCESS = {"gaussian_sigma_px": 2.0, "min_distance_px": 10, "threshold": 0.05, "plateau_tol": 0.01}
+
+
+@dataclass
+class GraspMaps:
+    """Decoded maps of one crop (S, S): quality 0..1, angle rad, width px, height m (or None)."""
+
+    quality: np.ndarray
+    angle: np.ndarray
+    width_px: np.ndarray
+    height_m: np.ndarray | None
+    cos2: np.ndarray
+    sin2: np.ndarray
+
+
+def _plane(a) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float32)
+    while a.ndim > 2:
+        a = a[0]
+    return a
+
+
+def decode_outputs(outputs: dict[str, np.ndarray], output_spec: dict | None = None) -> GraspMaps:
+    """Raw network outputs (names quality, cos2, sin2, width[, height]) -> physical maps."""
+    spec = {**DEFAULT_OUTPUT_SPEC, **(output_spec or {})}
+    q = _plane(outputs["quality"])
+    c, s = _plane(outputs["cos2"]), _plane(outputs["sin2"])
+    w = _plane(outputs["width"]) * float(spec["width_scale_px"])
+    h = outputs.get("height")
+    h = _plane(h) * float(spec["height_scale_m"]) if h is not None else None
+    return GraspMaps(q, 0.5 * np.arctan2(s, c), w, h, c, s)
+
+
+@dataclass
+class CropGrasp:
+    """A grasp found in the crop: pixel grasp in crop coordinates and h* (m, NaN without H)."""
+
+    grasp: PixelGrasp
+    h_pred: float
+
+
+def _window(a: np.ndarray, x: int, y: int, r: int) -> np.ndarray:
+    return a[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1]
+
+
+def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = None) -> list[CropGrasp]:
+    """Ranked distinct grasps of a crop (paper Eq. 5-6, smoothed Q + connected components)."""
+    if top_k < 1:
+        raise ValueError("top_k must be >= 1")
+    cfg = {**DEFAULT_POSTPROCESS, **(postprocess or {})}
+    q = np.nan_to_num(maps.quality, nan=0.0)
+    sigma = float(cfg["gaussian_sigma_px"])
+    qs = cv2.GaussianBlur(q, (0, 0), sigma) if sigma > 0 else q
+    md = int(cfg["min_distance_px"])
+    k = 2 * max(1, md // 2) + 1
+    dil = cv2.dilate(qs, np.ones((k, k), np.uint8))
+    maxima = (qs >= dil - float(cfg["plateau_tol"])) & (qs > float(cfg["threshold"]))
+    candidates: list[tuple[float, int, int]] = []
+    if maxima.any():
+        n, labels, _, centroids = cv2.connectedComponentsWithStats(maxima.astype(np.uint8), connectivity=8)
+        for lab in range(1, n):
+            cx, cy = centroids[lab]
+            xi, yi = int(round(cx)), int(round(cy))
+            if labels[yi, xi] != lab:  # non-convex component: nearest member pixel to the centre
+                ys, xs = np.nonzero(labels == lab)
+                j = int(np.argmin((xs - cx) ** 2 + (ys - cy) ** 2))
+                xi, yi = int(xs[j]), int(ys[j])
+            candidates.append((float(qs[yi, xi]), xi, yi))
+    if not candidates:  # Eq. 5a: the arg-max of Q is always a grasp
+        yi, xi = np.unravel_index(int(np.argmax(qs)), qs.shape)
+        candidates.append((float(qs[yi, xi]), int(xi), int(yi)))
+    candidates.sort(key=lambda t: -t[0])
+    chosen: list[tuple[float, int, int]] = []
+    for cand in candidates:
+        if all((cand[1] - o[1]) ** 2 + (cand[2] - o[2]) ** 2 >= md * md for o in chosen):
+            chosen.append(cand)
+        if len(chosen) == top_k:
+            break
+    out = []
+    for quality, x, y in chosen:
+        c = float(_window(maps.cos2, x, y, 2).mean())
+        s = float(_window(maps.sin2, x, y, 2).mean())
+        angle = 0.5 * math.atan2(s, c)
+        width = float(np.median(_window(maps.width_px, x, y, 1)))
+        h = float(np.median(_window(maps.height_m, x, y, 2))) if maps.height_m is not None else float("nan")
+        out.append(CropGrasp(PixelGrasp(float(x), float(y), angle, max(width, 1.0),
+                                        float(np.clip(quality, 0.0, 1.0))), h))
+    return out
+
+
+@dataclass
+class RankedGrasp:
+    """One grasp of the answer, in the full image: see schemas.GraspOut for the wire form.
+
+    depth_m: I_d at the grasp (filtered + inpainted, metres); table_depth_m: d_t there;
+    h_pred: h* (m, NaN without a height head); h_meas: h_m (m above the table, NaN if unknown).
+    """
+
+    rank: int
+    grasp: PixelGrasp
+    h_pred: float
+    h_meas: float
+    depth_m: float
+    table_depth_m: float
+    primitive: PrimitiveChoice
+    world: WorldGrasp | None
+
+
+def rank_grasps(maps: GraspMaps, roi: Roi, depth_filled: np.ndarray, intrinsics: CameraIntrinsics,
+                plane: TablePlane, T_world_camera: np.ndarray | None = None,
+                hand: HandConstants = HandConstants(), top_k: int = 5,
+                postprocess: dict | None = None, z_rule: str = "paper") -> list[RankedGrasp]:
+    """Crop maps -> ranked grasps in full-image pixels with heights, primitive and world pose.
+
+    Without a height head (baselines) h* is taken as the measured height, so the primitive
+    follows the depth reading alone.
+    """
+    cam = PinholeCamera(intrinsics, T_world_camera if T_world_camera is not None else np.eye(4))
+    results = []
+    for rank, cg in enumerate(detect_grasps(maps, top_k, postprocess), start=1):
+        g = cg.grasp
+        xf, yf = g.x + roi.x0, g.y + roi.y0
+        full = PixelGrasp(xf, yf, g.angle, g.width, g.quality)
+        z = float(np.median(_window(depth_filled, int(g.x), int(g.y), 1)))
+        d_t = float(plane.depth_at(intrinsics, xf, yf))
+        h_meas = float(plane.height_of(cam.deproject(xf, yf, z))) if z > 0 else float("nan")
+        h_pred = cg.h_pred if math.isfinite(cg.h_pred) else h_meas
+        if not math.isfinite(h_pred):
+            h_pred = 0.0
+        choice = select_primitive(h_pred, h_meas if math.isfinite(h_meas) else None, hand, z_rule)
+        world = pixel_grasp_to_world(full, z, cam) if (T_world_camera is not None and z > 0) else None
+        results.append(RankedGrasp(rank, full, h_pred, h_meas, z, d_t, choice, world))
+    return results

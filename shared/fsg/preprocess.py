@@ -1,0 +1,275 @@
+"""Pre-processing of an RGB-D frame for the network (paper Sec. III-C), shared by the service,
+training and evaluation so all of them see exactly the same input.
+
+Pipeline: spatial edge-preserving filter (RealSense-equivalent) -> optional temporal filter
+(per stream) -> 300 x 300 crop -> OpenCV inpainting of invalid depth -> normalisation from the
+model card's "input" section. Depth in metres, invalid = 0 or NaN.
+
+RealSense-equivalent filter behaviour (librealsense rs2 spatial / temporal filters):
+- spatial: a recursive 1-D exponential filter run left->right, right->left, top->bottom,
+  bottom->top; a neighbour is blended only when both are valid and their difference is below
+  `delta` (metres; librealsense "smooth delta" of 20 depth units at 1 mm/unit), so edges survive:
+  y[i] = alpha * x[i] + (1 - alpha) * y[i-1]. Defaults alpha = 0.5, delta = 0.02 m, 1 iteration
+  (librealsense: alpha 0.5, delta 20, magnitude 2). Invalid pixels stay invalid (hole filling is
+  left to inpainting).
+- temporal: y_t = alpha * x_t + (1 - alpha) * y_{t-1} where both are valid and |x_t - y_{t-1}| <
+  delta, else x_t; a pixel invalid now but valid in the last `persistence` frames keeps its last
+  value (librealsense "valid in 2 of last 3"-like persistence). Defaults alpha = 0.4, delta = 0.02 m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .geometry import CameraIntrinsics, GeometryError, TablePlane
+
+INPUT_SIZE = 300
+DEFAULT_INPUT_SPEC = {
+    "size": INPUT_SIZE,
+    "channels": ["depth", "r", "g", "b"],
+    "normalisation": {"depth": "subtract_mean_clip", "depth_clip": 1.0, "rgb": "scale_1_255_subtract_mean"},
+}
+
+
+class PreprocessError(ValueError):
+    """Input that cannot be pre-processed (e.g. all depth invalid); `field` names the culprit."""
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
+
+
+# ----------------------------------------------------------------------------- filters
+
+def _valid(d: np.ndarray) -> np.ndarray:
+    return np.isfinite(d) & (d > 0)
+
+
+def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float) -> None:
+    """In place, along axis 1 (left -> right)."""
+    prev = y[:, 0].copy()
+    prev_ok = valid[:, 0].copy()
+    for j in range(1, y.shape[1]):
+        cur = y[:, j]
+        ok = valid[:, j]
+        blend = ok & prev_ok & (np.abs(cur - prev) < delta)
+        np.copyto(cur, alpha * cur + (1.0 - alpha) * prev, where=blend)
+        prev = cur
+        prev_ok = ok
+
+
+def spatial_filter(depth: np.ndarray, alpha: float = 0.5, delta: float = 0.02, iterations: int = 1) -> np.ndarray:
+    """Edge-preserving spatial filter; returns float32 metres with invalid pixels 0."""
+    if not (0 < alpha <= 1) or delta <= 0 or iterations < 0:
+        raise ValueError("spatial filter needs 0 < alpha <= 1, delta > 0, iterations >= 0")
+    d = np.asarray(depth, dtype=np.float32)
+    valid = _valid(d)
+    y = np.where(valid, d, 0).astype(np.float32)
+    for _ in range(iterations):
+        _recursive_pass(y, valid, alpha, delta)
+        _recursive_pass(y[:, ::-1], valid[:, ::-1], alpha, delta)
+        yt, vt = y.T, valid.T
+        _recursive_pass(yt, vt, alpha, delta)
+        _recursive_pass(yt[:, ::-1], vt[:, ::-1], alpha, delta)
+    y[~valid] = 0
+    return y
+
+
+@dataclass
+class TemporalFilter:
+    """Per-stream temporal filter (see module docstring); keep one instance per camera stream."""
+
+    alpha: float = 0.4
+    delta: float = 0.02
+    persistence: int = 2
+    _state: np.ndarray | None = field(default=None, repr=False)
+    _age: np.ndarray | None = field(default=None, repr=False)
+
+    def reset(self) -> None:
+        self._state = None
+        self._age = None
+
+    def __call__(self, depth: np.ndarray) -> np.ndarray:
+        d = np.asarray(depth, dtype=np.float32)
+        valid = _valid(d)
+        if self._state is None or self._state.shape != d.shape:
+            self._state = np.where(valid, d, 0).astype(np.float32)
+            self._age = np.where(valid, 0, self.persistence + 1).astype(np.int32)
+            return self._state.copy()
+        prev, prev_ok = self._state, self._age <= self.persistence
+        blend = valid & prev_ok & (np.abs(d - prev) < self.delta)
+        out = np.where(valid, d, 0).astype(np.float32)
+        out[blend] = self.alpha * d[blend] + (1 - self.alpha) * prev[blend]
+        hold = ~valid & prev_ok
+        out[hold] = prev[hold]
+        self._age = np.where(valid, 0, self._age + 1)
+        self._state = out
+        return out.copy()
+
+
+# ----------------------------------------------------------------------------- crop / inpaint
+
+@dataclass(frozen=True)
+class Roi:
+    """Top-left corner (x0, y0) and size of the square network crop, in full-image pixels."""
+
+    x0: int
+    y0: int
+    size: int = INPUT_SIZE
+
+
+def centred_roi(width: int, height: int, size: int = INPUT_SIZE) -> Roi:
+    if width < size or height < size:
+        raise PreprocessError(f"image {width}x{height} is smaller than the {size}x{size} network input", "rgb")
+    return Roi((width - size) // 2, (height - size) // 2, size)
+
+
+def check_roi(roi: Roi, width: int, height: int) -> Roi:
+    if roi.x0 < 0 or roi.y0 < 0 or roi.x0 + roi.size > width or roi.y0 + roi.size > height:
+        raise PreprocessError(
+            f"ROI x0={roi.x0}, y0={roi.y0}, size={roi.size} is outside the {width}x{height} image", "roi")
+    return roi
+
+
+def content_roi(depth: np.ndarray, intrinsics: CameraIntrinsics, plane: TablePlane,
+                min_height: float = 0.004, size: int = INPUT_SIZE) -> Roi:
+    """A crop centred on what stands above the table (falls back to the image centre)."""
+    d = np.asarray(depth, dtype=np.float64)
+    h, w = d.shape
+    vv, uu = np.mgrid[0:h:4, 0:w:4]
+    z = d[::4, ::4]
+    ok = np.isfinite(z) & (z > 0)
+    pts = np.stack([(uu - intrinsics.cx) * z / intrinsics.fx, (vv - intrinsics.cy) * z / intrinsics.fy, z], -1)
+    above = ok & (plane.height_of(pts) > min_height)
+    if above.sum() < 4:
+        return centred_roi(w, h, size)
+    cx, cy = float(uu[above].mean()), float(vv[above].mean())
+    x0 = int(np.clip(round(cx - size / 2), 0, w - size))
+    y0 = int(np.clip(round(cy - size / 2), 0, h - size))
+    return Roi(x0, y0, size)
+
+
+def crop(image: np.ndarray, roi: Roi) -> np.ndarray:
+    return image[roi.y0:roi.y0 + roi.size, roi.x0:roi.x0 + roi.size]
+
+
+def inpaint_depth(depth: np.ndarray, radius: int = 1) -> np.ndarray:
+    """Fill invalid depth (0 / NaN) with OpenCV Navier-Stokes inpainting, as GG-CNN does.
+
+    Returns float32 metres, all pixels valid. Raises PreprocessError if nothing is valid.
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    invalid = ~_valid(d)
+    if invalid.all():
+        raise PreprocessError("depth has no valid pixel in the crop", "depth")
+    if not invalid.any():
+        return d.copy()
+    # Pad by one pixel so borders inpaint well; OpenCV inpaint on float32 needs values ~<= 1.
+    dp = cv2.copyMakeBorder(np.where(invalid, 0, d), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
+    mask = cv2.copyMakeBorder(invalid.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
+    scale = float(np.abs(dp).max())
+    out = cv2.inpaint((dp / scale).astype(np.float32), mask, radius, cv2.INPAINT_NS)
+    return (out[1:-1, 1:-1] * scale).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- normalisation
+
+def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None = None) -> np.ndarray:
+    """Network input (C, S, S) float32 from an RGB crop (S, S, 3) uint8 and a filled depth crop (m).
+
+    GG-CNN normalisation: depth - mean(depth), clipped to [-clip, clip]; rgb / 255 - mean (one
+    global mean over the crop). Channel order from spec["channels"] (e.g. [depth, r, g, b]).
+    """
+    spec = spec or DEFAULT_INPUT_SPEC
+    channels = spec.get("channels", DEFAULT_INPUT_SPEC["channels"])
+    norm = spec.get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
+    clip = float(norm.get("depth_clip", 1.0))
+    d = np.asarray(depth, dtype=np.float32)
+    dn = np.clip(d - d.mean(), -clip, clip)
+    planes = {"depth": dn}
+    if any(c in ("r", "g", "b") for c in channels):
+        if rgb is None:
+            raise PreprocessError("this model needs an RGB image", "rgb")
+        c = np.asarray(rgb, dtype=np.float32) / 255.0
+        c -= c.mean()
+        planes.update(r=c[..., 0], g=c[..., 1], b=c[..., 2])
+    return np.stack([planes[name] for name in channels], axis=0).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- whole pipeline
+
+@dataclass
+class Preprocessed:
+    """Output of `preprocess_frame`.
+
+    net_input: (C, S, S) float32; depth_filled: (S, S) float32 metres (filtered + inpainted crop);
+    depth_filtered_full: (H, W) metres after the spatial/temporal filters (0 invalid); roi: the crop.
+    """
+
+    net_input: np.ndarray
+    depth_filled: np.ndarray
+    depth_filtered_full: np.ndarray
+    rgb_crop: np.ndarray | None
+    roi: Roi
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Spatial / temporal filter parameters (see module docstring)."""
+
+    spatial: bool = True
+    spatial_alpha: float = 0.5
+    spatial_delta: float = 0.02
+    spatial_iterations: int = 1
+    temporal_alpha: float = 0.4
+    temporal_delta: float = 0.02
+
+
+def preprocess_frame(rgb: np.ndarray | None, depth_m: np.ndarray, roi: Roi | None = None,
+                     spec: dict | None = None, filters: FilterConfig = FilterConfig(),
+                     temporal: TemporalFilter | None = None, filter_margin: int = 8) -> Preprocessed:
+    """Filter, crop, inpaint and normalise one frame (full image in, network input out).
+
+    The spatial filter runs on the crop plus `filter_margin` pixels (all it can influence there).
+    """
+    d = np.asarray(depth_m, dtype=np.float32)
+    if d.ndim != 2:
+        raise PreprocessError(f"depth must be 2-D, got shape {d.shape}", "depth")
+    h, w = d.shape
+    roi = check_roi(roi or centred_roi(w, h), w, h)
+    if not _valid(d).any():
+        raise PreprocessError("depth image has no valid pixel", "depth")
+    if temporal is not None:
+        d = temporal(d)
+    full = np.where(_valid(d), d, 0).astype(np.float32)
+    if filters.spatial:
+        y0, y1 = max(0, roi.y0 - filter_margin), min(h, roi.y0 + roi.size + filter_margin)
+        x0, x1 = max(0, roi.x0 - filter_margin), min(w, roi.x0 + roi.size + filter_margin)
+        full[y0:y1, x0:x1] = spatial_filter(full[y0:y1, x0:x1], filters.spatial_alpha,
+                                            filters.spatial_delta, filters.spatial_iterations)
+    depth_crop = crop(full, roi)
+    filled = inpaint_depth(depth_crop)
+    rgb_crop = crop(np.asarray(rgb), roi) if rgb is not None else None
+    net = normalise_input(rgb_crop, filled, spec)
+    return Preprocessed(net, filled, full, rgb_crop, roi)
+
+
+def _finite_positive(x: float) -> bool:
+    return math.isfinite(x) and x > 0
+
+
+def ensure_plane(depth_m: np.ndarray, intrinsics: CameraIntrinsics, plane: TablePlane | None,
+                 max_points: int = 4000, iterations: int = 120) -> TablePlane:
+    """The given table plane, or one fitted robustly from the depth image (fsg.geometry)."""
+    if plane is not None:
+        return plane
+    from .geometry import fit_table_plane
+
+    try:
+        return fit_table_plane(depth_m, intrinsics, max_points=max_points, iterations=iterations)
+    except GeometryError as exc:
+        raise PreprocessError(f"cannot find the table plane: {exc}", "depth") from None

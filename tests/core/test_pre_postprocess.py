@@ -1,0 +1,153 @@
+"""Shared pre-processing (filters, crop, inpaint, normalisation) and post-processing (maps -> grasps)."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fsg.geometry import D435_640x480, TablePlane, angle_difference
+from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
+from fsg.preprocess import (
+    PreprocessError,
+    Roi,
+    TemporalFilter,
+    centred_roi,
+    check_roi,
+    content_roi,
+    inpaint_depth,
+    normalise_input,
+    preprocess_frame,
+    spatial_filter,
+)
+
+
+def test_spatial_filter_smooths_but_keeps_edges():
+    rng = np.random.default_rng(0)
+    d = np.full((60, 80), 1.0, np.float32)
+    d[:, 40:] = 0.9  # a 10 cm step edge
+    noisy = d + rng.normal(0, 0.002, d.shape).astype(np.float32)
+    noisy[5, 5] = 0
+    out = spatial_filter(noisy)
+    assert out[5, 5] == 0  # holes stay holes
+    assert np.std(out[10:, 5:35] - 1.0) < 0.7 * np.std(noisy[10:, 5:35] - 1.0)
+    assert abs(out[:, 38].mean() - 1.0) < 0.003 and abs(out[:, 42].mean() - 0.9) < 0.003  # edge kept
+
+
+def test_temporal_filter_persistence_and_blend():
+    f = TemporalFilter(alpha=0.5, delta=0.02, persistence=2)
+    a = np.full((4, 4), 1.0, np.float32)
+    f(a)
+    b = a.copy()
+    b[0, 0] = 0  # drop-out
+    b[1, 1] = 1.01
+    out = f(b)
+    assert out[0, 0] == pytest.approx(1.0)  # held from history
+    assert out[1, 1] == pytest.approx(1.005)  # blended
+    c = a.copy()
+    c[2, 2] = 0.5  # a real change beyond delta is taken as is
+    assert f(c)[2, 2] == pytest.approx(0.5)
+
+
+def test_roi_checks():
+    assert centred_roi(640, 480) == Roi(170, 90, 300)
+    with pytest.raises(PreprocessError) as e:
+        check_roi(Roi(400, 0), 640, 480)
+    assert e.value.field == "roi"
+    depth = np.full((480, 640), 1.0, np.float32)
+    depth[50:90, 500:560] = 0.95
+    roi = content_roi(depth, D435_640x480, TablePlane((0, 0, -1), 1.0))
+    assert roi.x0 + roi.size == 640 or roi.x0 > 170  # moved towards the object on the right
+
+
+def test_inpaint_fills_holes():
+    d = np.full((50, 50), 0.8, np.float32)
+    d[20:25, 20:25] = 0
+    d[0, :] = np.nan
+    out = inpaint_depth(d)
+    assert np.all(np.isfinite(out)) and np.all(out > 0)
+    assert np.allclose(out[20:25, 20:25], 0.8, atol=0.01)
+    with pytest.raises(PreprocessError):
+        inpaint_depth(np.zeros((10, 10), np.float32))
+
+
+def test_normalise_channels():
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 255, (300, 300, 3), dtype=np.uint8)
+    depth = np.full((300, 300), 1.0, np.float32)
+    depth[100:150, 100:150] = 0.9
+    x = normalise_input(rgb, depth)
+    assert x.shape == (4, 300, 300) and x.dtype == np.float32
+    assert abs(x[0].mean()) < 1e-5 and abs(x[1:].mean()) < 1e-5
+    x1 = normalise_input(None, depth, {"channels": ["depth"]})
+    assert x1.shape == (1, 300, 300)
+    with pytest.raises(PreprocessError):
+        normalise_input(None, depth)
+
+
+def test_preprocess_frame_pipeline():
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    depth = np.full((480, 640), 1.0, np.float32)
+    depth[200:220, 300:320] = 0  # hole in the crop
+    p = preprocess_frame(rgb, depth)
+    assert p.net_input.shape == (4, 300, 300) and p.roi == Roi(170, 90, 300)
+    assert np.all(p.depth_filled > 0)
+    with pytest.raises(PreprocessError) as e:
+        preprocess_frame(rgb, np.zeros((480, 640), np.float32))
+    assert e.value.field == "depth"
+
+
+def _maps_with_peak(x, y, angle, width_px, height_m, s=300):
+    vv, uu = np.mgrid[0:s, 0:s]
+    q = np.exp(-((uu - x) ** 2 + (vv - y) ** 2) / (2 * 6.0 ** 2)).astype(np.float32)
+    q += 0.6 * np.exp(-((uu - 60) ** 2 + (vv - 250) ** 2) / (2 * 4.0 ** 2))  # weaker second grasp
+    ones = np.ones((1, 1, s, s), np.float32)
+    return decode_outputs({"quality": q[None, None], "cos2": ones * math.cos(2 * angle),
+                           "sin2": ones * math.sin(2 * angle), "width": ones * width_px / 150.0,
+                           "height": ones * height_m / 0.2})
+
+
+def test_detect_and_rank_grasps():
+    maps = _maps_with_peak(120, 80, math.radians(35), 45.0, 0.05)
+    found = detect_grasps(maps, top_k=3)
+    assert len(found) == 2
+    top = found[0].grasp
+    assert (top.x, top.y) == (120, 80) and angle_difference(top.angle, math.radians(35)) < 1e-5
+    assert top.width == pytest.approx(45.0, rel=1e-5) and found[0].h_pred == pytest.approx(0.05, rel=1e-5)
+    assert found[1].grasp.quality < top.quality
+    depth = np.full((300, 300), 1.0, np.float32)
+    depth[75:85, 115:125] = 0.95
+    roi = Roi(170, 90)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 1.0
+    ranked = rank_grasps(maps, roi, depth, D435_640x480, TablePlane((0, 0, -1), 1.0), T, top_k=1)
+    g = ranked[0]
+    assert (g.grasp.x, g.grasp.y) == (290, 170)  # full-image coordinates
+    assert g.h_meas == pytest.approx(0.05, abs=1e-4) and g.primitive.primitive == 2
+    assert g.world is not None and g.world.z == pytest.approx(0.05, abs=1e-4)
+
+
+def test_plateau_of_maxima_gives_its_centre():
+    q = np.zeros((100, 100), np.float32)
+    q[40:43, 30:51] = 1.0  # a flat ridge of maxima: one grasp at its geometric centre
+    z = np.zeros_like(q)
+    maps = GraspMaps(q, z, z + 30, None, z + 1, z)
+    found = detect_grasps(maps, top_k=5, postprocess={"gaussian_sigma_px": 0.0})
+    assert len(found) == 1 and (found[0].grasp.x, found[0].grasp.y) == (40, 41)
+
+
+def test_runtime_imports_without_torch_or_pybullet():
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('torch', 'pybullet'): raise ImportError('blocked ' + name)\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import fsg.geometry, fsg.schemas, fsg.primitives, fsg.keys, fsg.frames, fsg.preprocess, fsg.postprocess\n"
+        "print('ok')\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "ok"
