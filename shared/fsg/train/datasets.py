@@ -1,0 +1,245 @@
+"""Grasp datasets -> in-memory network crops.
+
+Every reader yields `GraspSample`s in the frame of the 300 x 300 network crop, pre-processed
+exactly as the inference service does (fsg.preprocess.preprocess_frame: spatial filter, crop,
+OpenCV inpainting); normalisation happens later (fsg.preprocess.normalise_input) after online
+augmentation, so training sees the same input as the service.
+
+Readers:
+- synthetic (fsg.sim.dataset): 640 x 480 frames, centred crop x0 = 170, y0 = 90; rectangles
+  shifted into the crop; per-rectangle heights (metres above the table) and object categories.
+- Cornell (`pcdNNNNr.png`, `pcdNNNNcpos.txt` with 4 "x y" lines per rectangle, depth from
+  `pcdNNNN.txt` (PCD ascii: x y z rgb index, millimetres; depth = |p| as GG-CNN) or
+  `pcdNNNNd.tiff` (metres)): centred crop of the 640 x 480 image.
+- Jacquard (`*_RGB.png`, `*_perfect_depth.tiff` (metres), `*_grasps.txt` lines
+  "x;y;theta_deg;w;h" with theta clockwise as viewed, w = opening, h = jaw size): the 1024 x 1024
+  image is resized to 300 x 300 (rectangles scaled), as GG-CNN does.
+Cornell and Jacquard carry no heights: their samples have heights_m = None (no height loss).
+"""
+
+from __future__ import annotations
+
+import glob
+import logging
+import math
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from fsg.geometry import GraspRectangle
+from fsg.preprocess import Roi, preprocess_frame
+
+log = logging.getLogger(__name__)
+CROP_X0, CROP_Y0, CROP_SIZE = 170, 90, 300
+SIM_ROI = Roi(CROP_X0, CROP_Y0, CROP_SIZE)
+
+
+@dataclass
+class GraspSample:
+    """One training / test example in the 300 x 300 crop frame.
+
+    rgb: (300, 300, 3) uint8 or None; depth: (300, 300) float32 metres, filtered + inpainted;
+    rects: grasp rectangles (crop pixels); heights_m: object height above the table at each
+    rectangle (metres) or None; categories: per rectangle, the object's categories;
+    height_map_m: optional (300, 300) true height map (metres above the table).
+    """
+
+    rgb: np.ndarray | None
+    depth: np.ndarray
+    rects: list[GraspRectangle]
+    heights_m: list[float] | None = None
+    categories: list[tuple[str, ...]] = field(default_factory=list)
+    object_ids: list[int] = field(default_factory=list)
+    height_map_m: np.ndarray | None = None
+    scene_id: str = ""
+
+
+def shift_rects(rects: Iterable[GraspRectangle], dx: float, dy: float, scale: float = 1.0) -> list[GraspRectangle]:
+    """Rectangles moved by (-dx, -dy) (into a crop at (dx, dy)) and then scaled by `scale`."""
+    return [GraspRectangle((r.points - np.array([dx, dy])) * scale) for r in rects]
+
+
+def sample_from_frame(rgb: np.ndarray | None, depth_m: np.ndarray, rects_full: list[GraspRectangle],
+                      roi: Roi = SIM_ROI, **kw) -> GraspSample:
+    """Full-frame RGB-D + rectangles (full-image pixels) -> a GraspSample in the crop frame."""
+    pre = preprocess_frame(rgb, depth_m, roi=roi, spec={"channels": ["depth"]})
+    rgb_crop = None if rgb is None else np.ascontiguousarray(pre.rgb_crop)
+    return GraspSample(rgb_crop, pre.depth_filled.astype(np.float32),
+                       shift_rects(rects_full, roi.x0, roi.y0), **kw)
+
+
+# ----------------------------------------------------------------------------- synthetic (fsg.sim)
+
+def iter_synthetic(data_dir: str | Path, limit: int | None = None) -> Iterator[GraspSample]:
+    """Samples of a dataset written by `fsg data generate` (read with fsg.sim.dataset)."""
+    from . import sim_adapter
+
+    yield from sim_adapter.iter_samples(data_dir, limit)
+
+
+# ----------------------------------------------------------------------------- Cornell
+
+def read_cornell_rects(path: str | Path) -> list[GraspRectangle]:
+    """pcdNNNNcpos.txt: 4 lines "x y" per rectangle; rectangles with NaN corners are skipped."""
+    vals = []
+    with open(path) as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) >= 2:
+                vals.append((float(parts[0]), float(parts[1])))
+    rects = []
+    for i in range(0, len(vals) - len(vals) % 4, 4):
+        p = np.array(vals[i:i + 4])
+        if np.all(np.isfinite(p)):
+            rects.append(GraspRectangle(p))
+    return rects
+
+
+def read_cornell_pcd_depth(path: str | Path, shape=(480, 640)) -> np.ndarray:
+    """Depth (metres) from a Cornell PCD ascii file: |(x, y, z)| / 1000 at pixel index (as GG-CNN)."""
+    img = np.zeros(shape, np.float32)
+    with open(path) as f:
+        for line in f:
+            ls = line.split()
+            if len(ls) != 5:
+                continue
+            try:
+                x, y, z = float(ls[0]), float(ls[1]), float(ls[2])
+                i = int(ls[4])
+            except ValueError:
+                continue  # header line
+            r, c = divmod(i, shape[1])
+            if 0 <= r < shape[0]:
+                img[r, c] = math.sqrt(x * x + y * y + z * z) / 1000.0
+    return img
+
+
+def read_tiff_depth(path: str | Path) -> np.ndarray:
+    d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if d is None:
+        raise ValueError(f"cannot read depth tiff {path}")
+    d = np.asarray(d, np.float32)
+    if d.ndim == 3:
+        d = d[..., 0]
+    return d
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError(f"cannot read image {path}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def iter_cornell(data_dir: str | Path, limit: int | None = None) -> Iterator[GraspSample]:
+    files = sorted(glob.glob(os.path.join(str(data_dir), "**", "pcd*cpos.txt"), recursive=True))
+    for n, gpath in enumerate(files):
+        if limit is not None and n >= limit:
+            break
+        stem = gpath[: -len("cpos.txt")]
+        rgb = read_rgb(stem + "r.png")
+        if os.path.exists(stem + "d.tiff"):
+            depth = read_tiff_depth(stem + "d.tiff")
+        elif os.path.exists(stem + ".txt"):
+            depth = read_cornell_pcd_depth(stem + ".txt", rgb.shape[:2])
+        else:
+            raise FileNotFoundError(f"no depth for {gpath}: need {stem}d.tiff or {stem}.txt")
+        h, w = depth.shape
+        roi = Roi((w - CROP_SIZE) // 2, (h - CROP_SIZE) // 2, CROP_SIZE)
+        rects = read_cornell_rects(gpath)
+        yield sample_from_frame(rgb, depth, rects, roi, categories=[("cornell",)] * len(rects),
+                                scene_id=os.path.basename(stem))
+
+
+# ----------------------------------------------------------------------------- Jacquard
+
+def read_jacquard_rects(path: str | Path) -> list[GraspRectangle]:
+    """*_grasps.txt: "x;y;theta_deg;w;h" (theta clockwise as viewed, w opening, h jaw) per line."""
+    rects = []
+    with open(path) as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            x, y, theta, w, h = (float(v) for v in line.split(";")[:5])
+            rects.append(GraspRectangle.from_grasp(x, y, -math.radians(theta), w, h))
+    return rects
+
+
+def iter_jacquard(data_dir: str | Path, limit: int | None = None, size: int = CROP_SIZE) -> Iterator[GraspSample]:
+    files = sorted(glob.glob(os.path.join(str(data_dir), "**", "*_grasps.txt"), recursive=True))
+    for n, gpath in enumerate(files):
+        if limit is not None and n >= limit:
+            break
+        stem = gpath[: -len("_grasps.txt")]
+        rgb = read_rgb(stem + "_RGB.png")
+        depth = read_tiff_depth(stem + "_perfect_depth.tiff")
+        s = size / depth.shape[1]
+        rgb_s = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+        depth_s = cv2.resize(depth, (size, size), interpolation=cv2.INTER_NEAREST)
+        rects = shift_rects(read_jacquard_rects(gpath), 0, 0, s)
+        yield sample_from_frame(rgb_s, depth_s, rects, Roi(0, 0, size), categories=[("jacquard",)] * len(rects),
+                                scene_id=os.path.basename(stem))
+
+
+# ----------------------------------------------------------------------------- dispatch
+
+def detect_format(data_dir: str | Path) -> str:
+    d = str(data_dir)
+    if glob.glob(os.path.join(d, "**", "pcd*cpos.txt"), recursive=True):
+        return "cornell"
+    if glob.glob(os.path.join(d, "**", "*_grasps.txt"), recursive=True):
+        return "jacquard"
+    return "synthetic"
+
+
+def iter_dataset(data_dir: str | Path, fmt: str = "auto", limit: int | None = None) -> Iterator[GraspSample]:
+    if not Path(data_dir).exists():
+        raise FileNotFoundError(f"data directory {data_dir} does not exist")
+    fmt = detect_format(data_dir) if fmt == "auto" else fmt
+    readers = {"synthetic": iter_synthetic, "cornell": iter_cornell, "jacquard": iter_jacquard}
+    if fmt not in readers:
+        raise ValueError(f"data format must be one of {sorted(readers)} or auto, got {fmt!r}")
+    return readers[fmt](data_dir, limit)
+
+
+def load_samples(data_dir: str | Path, fmt: str = "auto", limit: int | None = None,
+                 progress: bool = True) -> list[GraspSample]:
+    from tqdm import tqdm
+
+    it = iter_dataset(data_dir, fmt, limit)
+    return list(tqdm(it, desc=f"load {data_dir}", unit="scene", disable=not progress, total=limit))
+
+
+# ----------------------------------------------------------------------------- cache
+
+def save_cache(samples: list[GraspSample], path: str | Path) -> None:
+    """Pickle the pre-processed samples (a few hundred MB for a few thousand scenes)."""
+    import pickle
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    tmp = str(path) + ".tmp"
+    with open(tmp, "wb") as f:
+        pickle.dump(samples, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def load_cache(path: str | Path) -> list[GraspSample]:
+    import pickle
+
+    with open(path, "rb") as f:
+        return pickle.load(f)
+
+
+def load_samples_cached(data_dir, fmt="auto", limit=None, cache: str | Path | None = None) -> list[GraspSample]:
+    if cache is not None and Path(cache).exists():
+        log.info("using pre-processed cache %s", cache)
+        return load_cache(cache)
+    samples = load_samples(data_dir, fmt, limit)
+    if cache is not None:
+        save_cache(samples, cache)
+    return samples
