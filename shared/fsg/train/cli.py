@@ -1,0 +1,113 @@
+"""`fsg train`, `fsg eval`, `fsg export`, `fsg card` sub-commands (torch imported in handlers)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+MODEL_CHOICES = ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")
+
+
+def _train(args) -> int:
+    from .datasets import load_samples_cached
+    from .trainer import TrainConfig, train
+
+    samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
+    cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                      seed=args.seed, val_fraction=args.val_fraction, patience=args.patience,
+                      train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
+                      max_minutes=args.max_minutes)
+    summary = train(samples, cfg, args.out)
+    print(json.dumps({k: v for k, v in summary.items() if k != "history"}, indent=1))
+    return 0
+
+
+def _export(args) -> int:
+    import numpy as np
+
+    from fsg.model.export import check_parity, export_onnx, load_checkpoint, sha256_file
+
+    model = load_checkpoint(args.checkpoint)
+    path = export_onnx(model, args.out)
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((2, model.spec.in_channels, 300, 300)).astype(np.float32)
+    diffs = check_parity(model, path, x)
+    if args.data:
+        from fsg.preprocess import normalise_input
+
+        from .datasets import load_samples_cached
+        from .trainer import input_spec
+
+        spec = input_spec(model.spec.name)
+        samples = load_samples_cached(args.data, "auto", 4, None)
+        real = np.stack([normalise_input(s.rgb if "r" in spec["channels"] else None, s.depth, spec)
+                         for s in samples])
+        diffs_real = check_parity(model, path, real)
+        diffs = {k: max(v, diffs_real[k]) for k, v in diffs.items()}
+    print(json.dumps({"onnx": str(path), "sha256": sha256_file(path), "parity_max_abs": diffs}, indent=1))
+    return 0
+
+
+def _eval(args) -> int:
+    from .datasets import load_samples_cached
+    from .evaluate import evaluate_model, format_table, load_card
+
+    card = load_card(args.model, args.card)
+    samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
+    metrics = evaluate_model(args.model, samples, card, threads=args.threads)
+    print(format_table(card.get("name", Path(args.model).stem), metrics))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(metrics, indent=1) + "\n")
+    return 0
+
+
+def _data_args(p, required=True):
+    p.add_argument("--data", required=required, help="dataset directory (fsg sim, Cornell or Jacquard layout)")
+    p.add_argument("--format", default="auto", choices=["auto", "synthetic", "cornell", "jacquard"])
+    p.add_argument("--limit", type=int, default=None, help="use only the first N scenes")
+    p.add_argument("--cache", default=None, help="pickle of the pre-processed crops (made if missing)")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train a grasp network (fsg, ggcnn2-rgbd, ggcnn2-depth)")
+    p.add_argument("--model", required=True, choices=MODEL_CHOICES)
+    _data_args(p)
+    p.add_argument("--out", required=True, help="output directory (checkpoints, history)")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--val-fraction", type=float, default=0.1)
+    p.add_argument("--patience", type=int, default=6, help="early stopping: epochs without val improvement")
+    p.add_argument("--train-crop", type=int, default=192, help="training window (px) of the 300 px input")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--max-minutes", type=float, default=None, help="stop after the epoch that passes this")
+    p.add_argument("--no-bf16", action="store_true", help="train in float32 instead of bf16 autocast")
+    p.set_defaults(func=_train)
+
+    p = subparsers.add_parser("export", help="fold DO-Conv, export a checkpoint to ONNX, check parity")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--out", required=True, help="ONNX path")
+    p.add_argument("--data", default=None, help="also check parity on a few real inputs of this dataset")
+    p.set_defaults(func=_export)
+
+    p = subparsers.add_parser("eval", help="grasp accuracy / height MAE of an ONNX model on a test split")
+    p.add_argument("--model", required=True, help="ONNX file (its card <same name>.json is read if present)")
+    p.add_argument("--card", default=None)
+    _data_args(p)
+    p.add_argument("--json", default=None, help="write the metrics here")
+    p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    p.set_defaults(func=_eval)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="fsg")
+    register(ap.add_subparsers())
+    a = ap.parse_args()
+    sys.exit(a.func(a))

@@ -1,0 +1,162 @@
+"""`fsg eval`: grasp accuracy and height error of an ONNX grasp model on a test split.
+
+The model runs through onnxruntime on the service's own pipeline: the samples are pre-processed
+by fsg.preprocess (filter, crop, inpaint; see fsg.train.datasets), normalised with
+fsg.preprocess.normalise_input from the model card's "input" section, and the output maps go
+through fsg.postprocess.decode_outputs + detect_grasps (the service's post-processing).
+
+Metrics (per scene, on its crop):
+- grasp_accuracy (top-1): the best grasp matches any ground-truth rectangle by the Cornell rule
+  (fsg.geometry.grasp_match: IoU > 0.25 and angle difference <= 30 deg); grasp_accuracy_top5: any
+  of the 5 best grasps matches.
+- height_mae_mm: |h - h_gt| of the best grasp, h_gt the height label of the matched rectangle
+  (else the nearest rectangle by centre distance). h is the model's height head h*; for models
+  without one (GG-CNN2 baselines) it is the measured height h_m = table height from a RANSAC
+  plane fit of the crop minus the filled depth reading, as the service does (postprocess
+  rank_grasps uses h_m as h* then).
+- per_class: the same per object category (a scene counts in every category of its objects).
+- inference_ms: mean onnxruntime time of one (1, C, 300, 300) forward pass.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fsg.geometry import D435_640x480, GeometryError, grasp_match, measured_height
+from fsg.postprocess import decode_outputs, detect_grasps
+from fsg.preprocess import PreprocessError, ensure_plane, normalise_input
+
+from .datasets import CROP_X0, CROP_Y0, GraspSample
+
+
+@dataclass
+class SceneResult:
+    scene_id: str
+    top1: bool
+    top5: bool
+    height_err_m: float
+    categories: tuple[str, ...]
+
+
+def load_card(model_path: str | Path, card_path: str | Path | None = None) -> dict:
+    """The model card next to the ONNX file (models/<name>.json), or one inferred from the graph."""
+    p = Path(card_path) if card_path else Path(model_path).with_suffix(".json")
+    if p.exists():
+        return json.loads(p.read_text())
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(model_path), providers=["CPUExecutionProvider"])
+    c = sess.get_inputs()[0].shape[1]
+    channels = ["depth", "r", "g", "b"] if c == 4 else ["depth"]
+    return {"input": {"size": 300, "channels": channels,
+                      "normalisation": {"depth": "subtract_mean_clip", "depth_clip": 1.0,
+                                        "rgb": "scale_1_255_subtract_mean"}},
+            "output": {"width_scale_px": 150.0, "height_scale_m": 0.2}, "postprocess": {}}
+
+
+def _session(path, threads):
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), sess_options=so, providers=["CPUExecutionProvider"])
+
+
+def measured_height_in_crop(depth: np.ndarray, x: float, y: float, crop_x0: int = CROP_X0,
+                            crop_y0: int = CROP_Y0) -> float:
+    """h_m (metres) at crop pixel (x, y): RANSAC table plane of the crop (D435 intrinsics)."""
+    intr = D435_640x480.cropped(crop_x0, crop_y0, depth.shape[1], depth.shape[0])
+    try:
+        plane = ensure_plane(depth, intr, None)
+        return measured_height(depth, intr, plane, x, y)
+    except (PreprocessError, GeometryError):
+        return float("nan")
+
+
+def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: dict, top_k: int = 5) -> SceneResult:
+    """Score one scene from raw network outputs (the hand-built test feeds outputs directly)."""
+    maps = decode_outputs(outputs, card.get("output"))
+    grasps = detect_grasps(maps, top_k=top_k, postprocess=card.get("postprocess"))
+    truths = sample.rects
+    top1 = bool(truths) and any(grasp_match(grasps[0].grasp, t) for t in truths)
+    top5 = bool(truths) and any(grasp_match(g.grasp, t) for g in grasps[:top_k] for t in truths)
+    best = grasps[0]
+    err = float("nan")
+    cats: tuple[str, ...] = ()
+    if truths:
+        matched = [i for i, t in enumerate(truths) if grasp_match(best.grasp, t)]
+        if matched:
+            j = matched[0]
+        else:
+            d = [math.hypot(best.grasp.x - t.center[0], best.grasp.y - t.center[1]) for t in truths]
+            j = int(np.argmin(d))
+        if sample.categories:
+            cats = tuple(sorted({c for cs in sample.categories for c in cs}))
+        if sample.heights_m is not None:
+            h = best.h_pred
+            if not math.isfinite(h):
+                h = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y)
+            err = abs(h - float(sample.heights_m[j])) if math.isfinite(h) else float("nan")
+    return SceneResult(sample.scene_id, top1, top5, err, cats)
+
+
+def summarise(results: list[SceneResult]) -> dict:
+    def block(rs):
+        errs = [r.height_err_m for r in rs if math.isfinite(r.height_err_m)]
+        return {"scenes": len(rs),
+                "grasp_accuracy": float(np.mean([r.top1 for r in rs])) if rs else float("nan"),
+                "grasp_accuracy_top5": float(np.mean([r.top5 for r in rs])) if rs else float("nan"),
+                "height_mae_mm": float(np.mean(errs) * 1000) if errs else None}
+
+    out = block(results)
+    per = defaultdict(list)
+    for r in results:
+        for c in r.categories:
+            per[c].append(r)
+    out["per_class"] = {c: block(rs) for c, rs in sorted(per.items())}
+    return out
+
+
+def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dict | None = None,
+                   threads: int = 2, progress: bool = True) -> dict:
+    from tqdm import tqdm
+
+    card = card or load_card(model_path)
+    sess = _session(model_path, threads)
+    names = [o.name for o in sess.get_outputs()]
+    spec = card["input"]
+    uses_rgb = any(c in ("r", "g", "b") for c in spec["channels"])
+    results, times = [], []
+    for s in tqdm(samples, desc=f"eval {Path(model_path).name}", unit="scene", disable=not progress):
+        x = normalise_input(s.rgb if uses_rgb else None, s.depth, spec)[None]
+        t = time.perf_counter()
+        raw = sess.run(None, {"input": x})
+        times.append(time.perf_counter() - t)
+        results.append(evaluate_scene(dict(zip(names, raw)), s, card))
+    out = summarise(results)
+    out["inference_ms"] = float(np.median(times) * 1000) if times else None
+    out["onnxruntime_threads"] = threads
+    return out
+
+
+def format_table(name: str, m: dict) -> str:
+    def fmt(v, pct=False):
+        if v is None or (isinstance(v, float) and not math.isfinite(v)):
+            return "   -  "
+        return f"{100 * v:5.1f}%" if pct else f"{v:6.1f}"
+
+    lines = [f"model {name}: {m['scenes']} scenes, inference {m.get('inference_ms') or float('nan'):.1f} ms",
+             f"{'class':<12} {'scenes':>6} {'top-1':>7} {'top-5':>7} {'h MAE mm':>9}"]
+    rows = [("all", m)] + list(m.get("per_class", {}).items())
+    for cname, b in rows:
+        lines.append(f"{cname:<12} {b['scenes']:>6} {fmt(b['grasp_accuracy'], True):>7} "
+                     f"{fmt(b['grasp_accuracy_top5'], True):>7} {fmt(b['height_mae_mm']):>9}")
+    return "\n".join(lines)

@@ -1,0 +1,66 @@
+"""Evaluation: a hand-built case with a known accuracy, and the ONNX path end to end."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fsg.geometry import GraspRectangle
+from fsg.train.datasets import GraspSample
+from fsg.train.evaluate import evaluate_model, evaluate_scene, format_table, summarise
+from fsg.train.labels import paint_labels
+
+from .toydata import toy_samples
+
+CARD = {"input": {"channels": ["depth", "r", "g", "b"]}, "output": {"width_scale_px": 150.0, "height_scale_m": 0.2},
+        "postprocess": {"gaussian_sigma_px": 2.0}}
+
+
+def outputs_for(rect, height_m):
+    maps = paint_labels([rect], heights_m=[height_m])
+    return {k: v[None, None] for k, v in maps.items()}
+
+
+def sample_for(rect, height_m, cat):
+    return GraspSample(None, np.ones((300, 300), np.float32), [rect], [height_m], [(cat,)], [0], None, cat)
+
+
+def test_hand_built_case_gives_known_accuracy_and_height_error():
+    gt = [GraspRectangle.from_grasp(150, 150, 0.3, 60, 30), GraspRectangle.from_grasp(100, 200, -1.0, 40, 20),
+          GraspRectangle.from_grasp(200, 100, 1.2, 50, 25), GraspRectangle.from_grasp(120, 120, 0.0, 60, 30)]
+    preds = [gt[0],                                                  # exact: success, h err 10 mm
+             GraspRectangle.from_grasp(100, 200, -1.0 + math.radians(20), 40, 20),  # 20 deg off: success
+             GraspRectangle.from_grasp(200, 100, 1.2 + math.radians(45), 50, 25),   # 45 deg off: failure
+             GraspRectangle.from_grasp(190, 120, 0.0, 60, 30)]                      # 70 px away: failure
+    results = []
+    for i, (g, p) in enumerate(zip(gt, preds)):
+        cat = "flat" if i % 2 else "transparent"
+        results.append(evaluate_scene(outputs_for(p, 0.05), sample_for(g, 0.04, cat), CARD))
+    m = summarise(results)
+    assert m["grasp_accuracy"] == pytest.approx(0.5)
+    assert m["grasp_accuracy_top5"] == pytest.approx(0.5)
+    assert m["height_mae_mm"] == pytest.approx(10.0, abs=0.05)
+    assert m["per_class"]["transparent"]["grasp_accuracy"] == pytest.approx(0.5)  # scenes 0 (ok), 2 (fail)
+    assert m["per_class"]["flat"]["grasp_accuracy"] == pytest.approx(0.5)
+    assert "transparent" in format_table("x", m)
+
+
+def test_top5_counts_a_lower_ranked_match():
+    gt = GraspRectangle.from_grasp(150, 150, 0.0, 60, 30)
+    wrong = paint_labels([GraspRectangle.from_grasp(60, 60, 1.0, 60, 30)])
+    right = paint_labels([gt])
+    outs = {k: (wrong[k] + 0.6 * right[k])[None, None] for k in ("quality", "cos2", "sin2", "width")}
+    r = evaluate_scene(outs, sample_for(gt, 0.0, "opaque"), CARD)
+    assert not r.top1 and r.top5
+
+
+def test_evaluate_model_runs_onnx_on_toy_scenes(tmp_path):
+    from fsg.model.export import export_random_model
+
+    path = export_random_model("ggcnn2-depth", tmp_path / "ggcnn2-depth.onnx", seed=0)
+    samples = toy_samples(3, seed=4)
+    m = evaluate_model(path, samples, threads=1, progress=False)
+    assert m["scenes"] == 3 and 0.0 <= m["grasp_accuracy"] <= 1.0
+    assert m["inference_ms"] > 0
+    # no height head: height error comes from the measured depth (finite on a flat table)
+    assert m["height_mae_mm"] is not None
