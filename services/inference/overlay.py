@@ -1,0 +1,46 @@
+"""PNG of the uploaded RGB image with the ranked grasps drawn (GG-CNN style rectangles)."""
+
+from __future__ import annotations
+
+import base64
+import math
+
+import cv2
+import numpy as np
+
+from fsg.preprocess import Roi
+
+
+def draw_grasps(rgb: np.ndarray, grasps: list[dict], roi: Roi | None = None) -> np.ndarray:
+    """(H, W, 3) RGB -> a copy with each grasp's closing line (red, fingers in blue), rank label and
+    the network crop (grey). grasps: dicts with pixel x, y, angle_rad, width_px (full image px)."""
+    img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    if roi is not None:
+        cv2.rectangle(img, (roi.x0, roi.y0), (roi.x0 + roi.size - 1, roi.y0 + roi.size - 1), (128, 128, 128), 1)
+    for g in grasps:
+        p = g["pixel"]
+        x, y, a, w = p["x"], p["y"], p["angle_rad"], max(p["width_px"], 2.0)
+        u = np.array([math.cos(a), -math.sin(a)])  # closing direction (DESIGN.md)
+        v = np.array([math.sin(a), math.cos(a)])  # jaw direction
+        c = np.array([x, y])
+        e1, e2 = c - u * w / 2, c + u * w / 2
+        jaw = v * max(w / 4, 3)
+        thick = 2 if g.get("rank", 1) == 1 else 1
+        colour = (0, 0, 255) if g.get("rank", 1) == 1 else (0, 160, 255)
+        cv2.line(img, _pt(e1), _pt(e2), colour, thick, cv2.LINE_AA)
+        for e in (e1, e2):
+            cv2.line(img, _pt(e - jaw), _pt(e + jaw), (255, 80, 0), thick, cv2.LINE_AA)
+        cv2.putText(img, str(g.get("rank", "")), _pt(c + np.array([4, -4])), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                    colour, 1, cv2.LINE_AA)
+    return img  # BGR, ready for imencode
+
+
+def _pt(p) -> tuple[int, int]:
+    return int(round(float(p[0]))), int(round(float(p[1])))
+
+
+def overlay_png_base64(rgb: np.ndarray, grasps: list[dict], roi: Roi | None = None) -> str:
+    ok, buf = cv2.imencode(".png", draw_grasps(rgb, grasps, roi), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise RuntimeError("PNG encoding of the overlay failed")
+    return base64.b64encode(buf.tobytes()).decode("ascii")

@@ -1,0 +1,197 @@
+"""Glue of one POST /grasp: decode -> fsg.preprocess -> onnxruntime -> fsg.postprocess -> wire answer.
+
+All algorithmic work is in the shared core (fsg.preprocess, fsg.postprocess, fsg.primitives), so
+training evaluation and the service run the same code. Runs in a worker thread (blocking).
+Timings are milliseconds; pixel coordinates are those of the uploaded image.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
+from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
+from fsg.preprocess import PreprocessError, Roi, TemporalFilter, centred_roi, ensure_plane, preprocess_frame
+from fsg.schemas import (CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id)
+
+from . import decode as dec
+from .errors import ApiError, bad_input
+from .models import LoadedModel
+
+
+@dataclass
+class GraspRequest:
+    """The raw parts and options of one request (already size-checked)."""
+
+    rgb: bytes
+    depth: bytes
+    camera: bytes
+    top_k: int = 5
+    roi: str | None = None
+    overlay: bool = False
+    execute: bool = False
+    stream: str | None = None
+
+
+@dataclass
+class GraspResult:
+    body: dict  # GraspResponse-shaped dict
+    plan: GraspPlan | None
+    timings_ms: dict[str, float]
+
+
+class TemporalFilters:
+    """One fsg.preprocess.TemporalFilter per stream id (least recently used evicted), each with a lock."""
+
+    def __init__(self, max_streams: int = 64):
+        self.max_streams = max_streams
+        self._filters: OrderedDict[str, tuple[TemporalFilter, threading.Lock]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, stream: str) -> tuple[TemporalFilter, threading.Lock]:
+        with self._lock:
+            entry = self._filters.get(stream)
+            if entry is None:
+                entry = (TemporalFilter(), threading.Lock())
+                self._filters[stream] = entry
+                while len(self._filters) > self.max_streams:
+                    self._filters.popitem(last=False)
+            else:
+                self._filters.move_to_end(stream)
+            return entry
+
+
+def _intrinsics(cam: CameraInfo, width: int, height: int) -> CameraIntrinsics:
+    try:
+        return CameraIntrinsics(cam.fx, cam.fy, cam.cx, cam.cy, width, height, cam.depth_scale)
+    except GeometryError as exc:
+        raise bad_input(f"camera: {exc}", "camera", "invalid_camera") from None
+
+
+def _plane(cam: CameraInfo, depth: np.ndarray, k: CameraIntrinsics) -> TablePlane:
+    if cam.table_plane is not None:
+        try:
+            return TablePlane.from_coefficients(cam.table_plane)
+        except GeometryError as exc:
+            raise bad_input(f"camera.table_plane: {exc}", "camera.table_plane", "invalid_camera") from None
+    return ensure_plane(depth, k, None)
+
+
+def _num(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def grasp_dict(g: RankedGrasp) -> dict:
+    p = g.grasp
+    w = g.world
+    return {
+        "rank": g.rank,
+        "quality": float(p.quality),
+        "pixel": {"x": float(p.x), "y": float(p.y), "angle_rad": float(p.angle), "width_px": float(p.width)},
+        "height": {"predicted_m": _num(g.h_pred), "measured_m": _num(g.h_meas)},
+        "primitive": {"id": int(g.primitive.primitive), "name": g.primitive.name,
+                      "close_height_m": float(g.primitive.close_height), "reason": g.primitive.reason},
+        "world": None if w is None else {"x": w.x, "y": w.y, "z": w.z, "yaw_rad": w.yaw, "width_m": w.width},
+    }
+
+
+def make_plan(g: RankedGrasp, cam: CameraInfo, k: CameraIntrinsics, cell: str, model: str,
+              request_id: str) -> GraspPlan:
+    """GraspPlan of a grasp with a world pose (needs camera.T_world_camera)."""
+    T = np.asarray(cam.T_world_camera, dtype=np.float64)
+    pc = PinholeCamera(k, T)
+    table_z = float(pc.pixel_to_world(g.grasp.x, g.grasp.y, g.table_depth_m)[2]) if math.isfinite(
+        g.table_depth_m) and g.table_depth_m > 0 else 0.0
+    w = g.world
+    return GraspPlan(
+        job_id=new_job_id(), cell=cell,
+        grasp=PlanGrasp(x=w.x, y=w.y, z=w.z, yaw_rad=w.yaw, width_m=w.width, quality=float(g.grasp.quality)),
+        heights=PlanHeights(predicted_m=float(g.h_pred), measured_m=_num(g.h_meas)),
+        frame=FrameInfo(table_z_m=table_z, T_world_camera=cam.T_world_camera),
+        source=model, request_id=request_id)
+
+
+def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pixels: int, max_camera_bytes: int,
+              filters: TemporalFilters | None, cell: str, t_start: float | None = None) -> GraspResult:
+    """The whole pipeline of one request; raises ApiError for anything wrong with the input."""
+    t0 = time.perf_counter()
+    t_start = t0 if t_start is None else t_start
+    card = model.card
+    cam = dec.parse_camera(req.camera, max_camera_bytes)
+    if req.execute and cam.T_world_camera is None:
+        raise bad_input("camera.T_world_camera: execute=true needs the camera-to-world extrinsic "
+                        "to express the plan in the world frame", "camera.T_world_camera", "missing_extrinsic")
+    rgb = dec.decode_rgb(req.rgb, max_pixels) if (card.needs_rgb or req.overlay) else None
+    depth = dec.decode_depth(req.depth, cam.depth_scale, max_pixels)
+    if rgb is not None:
+        dec.check_same_size(rgb, depth)
+    dec.check_depth_valid(depth)
+    h, w = depth.shape
+    size = card.size
+    if w < size or h < size:
+        raise bad_input(f"depth: image {w}x{h} is smaller than the {size}x{size} network input", "depth",
+                        "image_too_small")
+    xy = dec.parse_roi(req.roi, w, h, size)
+    roi = Roi(xy[0], xy[1], size) if xy else centred_roi(w, h, size)
+    k = _intrinsics(cam, w, h)
+    t1 = time.perf_counter()
+
+    try:
+        if req.stream:
+            tf, lock = filters.get(req.stream)
+            with lock:
+                pre = preprocess_frame(rgb, depth, roi, spec=card.input, temporal=tf)
+        else:
+            pre = preprocess_frame(rgb, depth, roi, spec=card.input)
+        plane = _plane(cam, pre.depth_filtered_full, k)
+    except PreprocessError as exc:
+        raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
+    t2 = time.perf_counter()
+
+    outputs = model.run(pre.net_input)
+    t3 = time.perf_counter()
+
+    maps = decode_outputs(outputs, card.output)
+    T = np.asarray(cam.T_world_camera, dtype=np.float64) if cam.T_world_camera is not None else None
+    try:
+        ranked = rank_grasps(maps, roi, pre.depth_filled, k, plane, T, top_k=req.top_k,
+                             postprocess=card.postprocess)
+    except GeometryError as exc:
+        raise bad_input(f"no usable grasp geometry: {exc}", "depth", "geometry") from None
+    grasps = [grasp_dict(g) for g in ranked]
+    if ranked:
+        table_depth = ranked[0].table_depth_m
+    else:
+        table_depth = float(plane.depth_at(k, roi.x0 + size / 2, roi.y0 + size / 2))
+    plan = None
+    if req.execute and ranked and ranked[0].world is not None:
+        plan = make_plan(ranked[0], cam, k, cell, card.name, request_id)
+    overlay_b64 = None
+    if req.overlay:
+        from .overlay import overlay_png_base64
+
+        overlay_b64 = overlay_png_base64(rgb, grasps, roi)
+    t4 = time.perf_counter()
+    timings = {"decode": (t1 - t0) * 1e3, "preprocess": (t2 - t1) * 1e3, "inference": (t3 - t2) * 1e3,
+               "postprocess": (t4 - t3) * 1e3, "total": (t4 - t_start) * 1e3}
+    body = {
+        "schema_version": 1,
+        "request_id": request_id,
+        "model": {"name": card.name, "version": card.version, "sha256": card.sha256},
+        "table_depth_m": _num(table_depth),
+        "timings_ms": {k_: round(v, 3) for k_, v in timings.items()},
+        "grasps": grasps,
+        "job_id": plan.job_id if plan else None,
+        "overlay_png_base64": overlay_b64,
+        "roi": {"x0": roi.x0, "y0": roi.y0, "size": roi.size},
+    }
+    return GraspResult(body, plan, timings)
+
+
+__all__ = ["GraspRequest", "GraspResult", "TemporalFilters", "run_grasp", "ApiError"]

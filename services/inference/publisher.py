@@ -1,0 +1,74 @@
+"""Zenoh publisher of GraspPlan messages on `fsg/<cell>/plans` (execute=true)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+
+from fsg import keys
+from fsg.schemas import GraspPlan, dumps
+
+log = logging.getLogger(__name__)
+
+
+def zenoh_config(mode: str = "peer", connect: list[str] | None = None, listen: list[str] | None = None,
+                 multicast_scouting: bool = False):
+    """A zenoh.Config: `mode` peer/client, endpoints like tcp/127.0.0.1:7447."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
+    return conf
+
+
+class PlanPublisher:
+    """Owns one Zenoh session and a publisher on the cell's plans key; thread-safe `publish`."""
+
+    def __init__(self, cell: str, mode: str = "peer", connect: list[str] | None = None,
+                 listen: list[str] | None = None, multicast_scouting: bool = False):
+        self.cell = cell
+        self.key = keys.plans(cell)
+        self._conf = (mode, connect or [], listen or [], multicast_scouting)
+        self._session = None
+        self._pub = None
+        self._lock = threading.Lock()
+        self.error: str | None = None
+
+    def open(self) -> None:
+        import zenoh
+
+        try:
+            self._session = zenoh.open(zenoh_config(*self._conf))
+            self._pub = self._session.declare_publisher(self.key)
+            self.error = None
+            log.info("zenoh session open", extra={"key": self.key})
+        except Exception as exc:  # noqa: BLE001 - reported by /readyz
+            self.error = f"zenoh: {exc}"
+            log.error("zenoh session failed: %s", exc)
+
+    @property
+    def connected(self) -> bool:
+        return self._pub is not None
+
+    def publish(self, plan: GraspPlan) -> None:
+        if self._pub is None:
+            raise RuntimeError(self.error or "zenoh session not open")
+        with self._lock:
+            self._pub.put(dumps(plan))
+
+    def close(self) -> None:
+        with self._lock:
+            try:
+                if self._pub is not None:
+                    self._pub.undeclare()
+                if self._session is not None:
+                    self._session.close()
+            except Exception as exc:  # noqa: BLE001
+                log.warning("zenoh close: %s", exc)
+            self._pub = self._session = None

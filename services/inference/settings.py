@@ -1,0 +1,69 @@
+"""Service configuration from the environment (prefix FSG_), e.g. FSG_MODELS_DIR=/models.
+
+Lists (FSG_ZENOH_CONNECT, FSG_ZENOH_LISTEN, FSG_MODELS) are JSON arrays or comma separated.
+Sizes are bytes, times seconds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+CsvList = Annotated[list[str], NoDecode]
+
+
+def _split(v):
+    if v is None:
+        return []
+    if isinstance(v, str):
+        s = v.strip()
+        if s.startswith("["):
+            import json
+
+            return [str(x) for x in json.loads(s)]
+        return [p.strip() for p in s.split(",") if p.strip()]
+    return list(v)
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="FSG_", extra="ignore")
+
+    # Models: models/<name>.onnx + models/<name>.json; `models` empty = every card in the directory.
+    models_dir: Path = Path("models")
+    models: CsvList = Field(default_factory=list)
+    default_model: str = "fsg"
+    verify_sha256: bool = True  # refuse a model whose file hash differs from its card's onnx_sha256
+    intra_op_threads: int = Field(default=0, ge=0)  # 0 = onnxruntime's default (all cores)
+    warmup_runs: int = Field(default=2, ge=0)
+
+    # Concurrency: `workers` requests are processed at once, `queue_size` more may wait.
+    workers: int = Field(default=1, ge=1, le=64)
+    queue_size: int = Field(default=16, ge=0)
+    retry_after_s: int = Field(default=1, ge=1)
+
+    # Limits on client input.
+    max_upload_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
+    max_pixels: int = Field(default=4096 * 4096, gt=0)  # per image, read from the header before decoding
+    max_camera_json_bytes: int = Field(default=64 * 1024, gt=0)
+    max_streams: int = Field(default=64, ge=1)  # temporal-filter states kept (least recently used dropped)
+
+    api_key: str | None = None  # when set, every route but /healthz, /readyz needs header X-API-Key
+
+    # Zenoh (execute=true publishes a GraspPlan on fsg/<cell>/plans).
+    execute_enabled: bool = True
+    cell: str = "cell1"
+    zenoh_mode: str = "peer"
+    zenoh_connect: CsvList = Field(default_factory=list)
+    zenoh_listen: CsvList = Field(default_factory=list)
+    zenoh_multicast_scouting: bool = False
+
+    log_json: bool = True
+    log_level: str = "INFO"
+
+    @field_validator("models", "zenoh_connect", "zenoh_listen", mode="before")
+    @classmethod
+    def _lists(cls, v):
+        return _split(v)
