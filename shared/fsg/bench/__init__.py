@@ -1,0 +1,1 @@
+"""Benchmarks: closed-loop grasping (Table I), height (Table II), model and service latency."""

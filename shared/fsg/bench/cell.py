@@ -1,0 +1,87 @@
+"""An in-process simulated cell for the benchmarks: the real inference service under uvicorn on
+a loopback port, the real executor worker (Zenoh peer on loopback, PyBullet UR5 + soft gripper)
+built into the same SimWorld the benchmark drops objects into, and a Zenoh client that publishes
+plans and follows their status. Nothing is mocked; only the process boundary is saved.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ServiceThread:
+    """The FastAPI app of fsg_inference under a real uvicorn server in a background thread."""
+
+    def __init__(self, settings, host: str = "127.0.0.1", port: int | None = None):
+        import uvicorn
+        from fsg_inference.app import create_app
+
+        self.port = port or free_port()
+        self.url = f"http://{host}:{self.port}"
+        config = uvicorn.Config(create_app(settings), host=host, port=self.port, log_level="warning",
+                                lifespan="on")
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, name="fsg-service", daemon=True)
+        self.thread.start()
+        self._wait_ready()
+
+    def _wait_ready(self, timeout: float = 120.0) -> None:
+        import httpx
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(self.url + "/readyz", timeout=2.0).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        raise RuntimeError(f"inference service on {self.url} not ready after {timeout} s")
+
+    def close(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+
+
+class SimCell:
+    """World + service + (optionally) executor, wired as in a real cell, in one process."""
+
+    def __init__(self, sensor: str = "fuzzy", seed: int = 0, models_dir: str = "models",
+                 executor: bool = True, cell: str = "bench", threads: int = 1):
+        from fsg_inference.settings import Settings
+
+        from ..grasp_client import GraspClient
+        from ..sim.scene import SimWorld
+
+        self.cell = cell
+        self.world = SimWorld(seed=seed, sensor=sensor)
+        settings = Settings(models_dir=models_dir, execute_enabled=False, intra_op_threads=threads,
+                            log_json=False, log_level="WARNING", cell=cell)
+        self.service = ServiceThread(settings)
+        self.grasp_client = GraspClient(self.service.url)
+        self.executor = None
+        if executor:
+            from fsg_executor.harness import InProcessExecutor
+
+            self.executor = InProcessExecutor(self.world, cell=cell)
+
+    def execute(self, plan, timeout_s: float = 120.0) -> dict:
+        """Publish the plan on Zenoh and wait for its final status (a dict of the last event)."""
+        if self.executor is None:
+            raise RuntimeError("this cell was built without an executor")
+        return self.executor.execute(plan, timeout_s)
+
+    def close(self) -> None:
+        if self.executor is not None:
+            self.executor.close()
+        self.grasp_client.close()
+        self.service.close()
+        self.world.close()

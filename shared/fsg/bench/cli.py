@@ -1,0 +1,113 @@
+"""`fsg bench grasp | height | model | serve | all` (every one takes --json PATH and --seed)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+FULL = {"trials": 5, "height_trials": 5, "model_repeats": 50, "serve_requests": 200}
+REDUCED = {"trials": 1, "height_trials": 2, "model_repeats": 10, "serve_requests": 20, "objects": 6}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks: closed-loop grasping, height, model and service latency")
+    bs = p.add_subparsers(dest="bench_command", metavar="BENCH")
+
+    def common(q, default_json):
+        q.add_argument("--json", default=None, help=f"write the figures as JSON (default {default_json})")
+        q.add_argument("--seed", type=int, default=0, help="trial seed (same seed, same scenes)")
+        q.add_argument("--models", default="models", help="directory of ONNX models and cards")
+        q.add_argument("--out", default="bench-results", help="output directory (Markdown, PNG)")
+
+    g = bs.add_parser("grasp", help="Table I: closed-loop grasp success in simulation")
+    common(g, "bench-results/grasp_bench.json")
+    g.add_argument("--model", action="append", dest="methods", default=None,
+                   help="method to run (repeatable): fsg, ggcnn2-rgbd, ggcnn2-depth, or an ablation "
+                        "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-ideal-sensor)")
+    g.add_argument("--trials", type=int, default=FULL["trials"], help="trials per object (paper: 5)")
+    g.add_argument("--objects", nargs="*", default=None, help="shape ids or families (default: all 24)")
+    g.add_argument("--ablations", action="store_true", help="also run the ablations")
+    g.set_defaults(func=_grasp)
+
+    h = bs.add_parser("height", help="Table II: height prediction error at the top grasp")
+    common(h, "bench-results/height_bench.json")
+    h.add_argument("--trials", type=int, default=FULL["height_trials"])
+    h.add_argument("--objects", nargs="*", default=None)
+    h.add_argument("--model", default="fsg")
+    h.set_defaults(func=_height)
+
+    m = bs.add_parser("model", help="inference time per model: torch eager, bf16, onnxruntime fp32, int8")
+    common(m, "bench-results/model_bench.json")
+    m.add_argument("--model", action="append", dest="names", default=None)
+    m.add_argument("--data", default=None, help="test split for the int8 accuracy check (e.g. data/test)")
+    m.add_argument("--threads", type=int, default=2)
+    m.add_argument("--repeats", type=int, default=FULL["model_repeats"])
+    m.add_argument("--eval-scenes", type=int, default=100)
+    m.set_defaults(func=_model)
+
+    s = bs.add_parser("serve", help="POST /grasp latency at concurrency 1, 2, 4, 8 vs the bare session")
+    common(s, "bench-results/serve_bench.json")
+    s.add_argument("--requests", type=int, default=FULL["serve_requests"])
+    s.set_defaults(func=_serve)
+
+    a = bs.add_parser("all", help="every benchmark (use --reduced for the minutes-long version of make bench)")
+    common(a, "bench-results/<name>.json")
+    a.add_argument("--reduced", action="store_true")
+    a.add_argument("--data", default=None)
+    a.set_defaults(func=_all)
+    p.set_defaults(func=lambda args: p.print_help() or 2)
+
+
+def _grasp(args) -> int:
+    from . import grasp_bench
+
+    methods = args.methods or list(grasp_bench.METHODS)
+    if args.ablations:
+        methods += [m for m in grasp_bench.ABLATIONS if m not in methods]
+    grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models)
+    return 0
+
+
+def _height(args) -> int:
+    from . import height_bench
+
+    height_bench.run(args.trials, args.seed, args.objects, args.out, args.json, args.models, args.model)
+    return 0
+
+
+def _model(args) -> int:
+    from . import model_bench
+
+    names = args.names or ["fsg", "ggcnn2-rgbd", "ggcnn2-depth"]
+    model_bench.run(names, args.models, args.data, args.threads, args.repeats, seed=args.seed,
+                    json_path=args.json or str(Path(args.out) / "model_bench.json"),
+                    eval_scenes=args.eval_scenes, work_dir=str(Path(args.out) / "int8"))
+    return 0
+
+
+def _serve(args) -> int:
+    from fsg_inference import bench as serve_bench
+
+    return int(serve_bench.main(json_path=args.json or str(Path(args.out) / "serve_bench.json"),
+                                seed=args.seed, requests=args.requests, models_dir=args.models) or 0)
+
+
+def _all(args) -> int:
+    cfg = REDUCED if args.reduced else FULL
+    out = Path(args.out)
+    ns = argparse.Namespace
+    _model(ns(names=None, models=args.models, data=args.data, threads=2, repeats=cfg["model_repeats"],
+              seed=args.seed, json=str(out / "model_bench.json"), out=args.out,
+              eval_scenes=20 if args.reduced else 100))
+    _serve(ns(json=str(out / "serve_bench.json"), seed=args.seed, requests=cfg["serve_requests"],
+              models=args.models, out=args.out))
+    objects = None
+    if args.reduced:
+        from ..sim.objects import object_library
+
+        objects = [s.shape_id for s in object_library("test")[:: max(1, 24 // cfg["objects"])]]
+    _height(ns(trials=cfg["height_trials"], seed=args.seed, objects=objects, out=args.out,
+               json=str(out / "height_bench.json"), models=args.models, model="fsg"))
+    _grasp(ns(methods=None, ablations=not args.reduced, trials=cfg["trials"], seed=args.seed, objects=objects,
+              out=args.out, json=str(out / "grasp_bench.json"), models=args.models))
+    return 0

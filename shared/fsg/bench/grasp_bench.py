@@ -1,0 +1,232 @@
+"""`fsg bench grasp`: the paper's closed-loop protocol (Table I) in the simulated world.
+
+For each trial one unseen test object is dropped at a seeded random pose; the camera frame goes
+through the running inference service (POST /grasp over HTTP, the chosen model); the top grasp
+becomes a GraspPlan on Zenoh; the executor runs it on the PyBullet UR5 with the soft gripper and
+the world judges success (lifted >= 10 cm, held 2 s, released into the basket). FSG executes its
+primitives; the GG-CNN2 baselines read z from the measured depth (`use_primitives=False`), as in
+the paper. Same seed, same trial scenes for every method.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
+from .report import markdown_table, write_json
+from .trials import CATEGORY_ORDER, Trial, make_trials, summarise
+
+
+@dataclass(frozen=True)
+class Method:
+    """A benchmarked method: model, whether it uses the primitives, the z2 rule, the sensor."""
+
+    label: str
+    model: str
+    use_primitives: bool = True
+    z_rule: str = "paper"
+    sensor: str = "fuzzy"
+
+
+METHODS = {
+    "fsg": Method("FSG", "fsg", True, "paper"),
+    "ggcnn2-rgbd": Method("RGBD-based GG-CNN2", "ggcnn2-rgbd", False, "measured"),
+    "ggcnn2-depth": Method("Depth-based GG-CNN2", "ggcnn2-depth", False, "measured"),
+}
+ABLATIONS = {
+    "fsg-no-primitives": Method("FSG without primitives (z from depth)", "fsg", False, "measured"),
+    "fsg-z-predicted": Method("FSG, z2 rule: predicted height only", "fsg", True, "predicted"),
+    "fsg-z-consistent": Method("FSG, z2 rule: measured if consistent with h*", "fsg", True, "consistent"),
+    "fsg-ideal-sensor": Method("FSG on the ideal sensor", "fsg", True, "paper", "ideal"),
+}
+
+
+def plan_from_grasp(top: dict, method: Method, cell: str, request_id: str | None) -> GraspPlan | None:
+    """The executor plan of the service's top grasp (None when it has no world pose)."""
+    w = top.get("world")
+    if w is None:
+        return None
+    h = top["height"]
+    pred = h["predicted_m"] if h["predicted_m"] is not None else (h["measured_m"] or 0.0)
+    return GraspPlan(
+        job_id=new_job_id(), cell=cell,
+        grasp=PlanGrasp(x=w["x"], y=w["y"], z=w["z"], yaw_rad=w["yaw_rad"], width_m=w["width_m"],
+                        quality=top["quality"]),
+        heights=PlanHeights(predicted_m=pred, measured_m=h["measured_m"]),
+        frame=FrameInfo(table_z_m=0.0, camera_id="sim"),
+        use_primitives=method.use_primitives, z_rule=method.z_rule, source=method.model, request_id=request_id)
+
+
+def grasp_on_object(frame, top: dict, body_id: int) -> bool:
+    """Perception check: the top grasp centre lies on (within 3 px of) the object's mask."""
+    x, y = int(round(top["pixel"]["x"])), int(round(top["pixel"]["y"]))
+    m = frame.seg[max(0, y - 3):y + 4, max(0, x - 3):x + 4]
+    return bool((m == body_id).any())
+
+
+def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0) -> dict:
+    """One trial on a `SimCell` (fsg.bench.cell): drop, capture, POST /grasp, plan, execute."""
+    world = cell.world
+    world.remove_all()
+    rng = trial.rng()
+    (body,) = world.spawn([spec], rng)
+    frame = world.capture(np.random.default_rng([*trial.seed, 7]))
+    rec = {"trial": trial.index, "object": spec.shape_id, "family": spec.family,
+           "categories": sorted(spec.categories), "method": method.label}
+    t0 = time.perf_counter()
+    answer = cell.grasp_client.grasp(frame.rgb, frame.depth, frame.camera, frame.table_plane,
+                                     model=method.model, top_k=1)
+    rec["inference_ms"] = answer["timings_ms"]["inference"]
+    rec["service_ms"] = (time.perf_counter() - t0) * 1000
+    if not answer["grasps"]:
+        return {**rec, "success": False, "reason": "no grasp"}
+    top = answer["grasps"][0]
+    rec.update(pixel=top["pixel"], quality=top["quality"], height=top["height"],
+               on_object=grasp_on_object(frame, top, body))
+    plan = plan_from_grasp(top, method, cell.cell, answer.get("request_id"))
+    if plan is None:
+        return {**rec, "success": False, "reason": "no world pose"}
+    final = cell.execute(plan, timeout_s)
+    rec["primitive"] = final.get("primitive")
+    success = final["state"] == "succeeded" and world.is_in_basket(body)
+    reason = "" if success else (final.get("reason") or final["state"])
+    if not success and not rec["on_object"]:
+        reason = f"perception: grasp off the object ({reason})"
+    rec.update(success=success, reason=reason, final_state=final["state"])
+    if not success:
+        rec["_frame_rgb"] = frame.rgb
+    return rec
+
+
+def table_one(results: dict[str, dict]) -> str:
+    rows = [[m, s["trials"], s["failures"], f"{100 * s['success_rate']:.0f}",
+             f"{s['inference_ms_mean'] / 1000:.3f}" if s["inference_ms_mean"] is not None else "n/a"]
+            for m, s in results.items()]
+    return markdown_table(["Method", "Attempts", "Failures", "Success Rates (%)", "Time (s)"], rows)
+
+
+def table_categories(results: dict[str, dict]) -> str:
+    rows = []
+    for m, s in results.items():
+        row = [m]
+        for c in CATEGORY_ORDER:
+            b = s["by_category"].get(c)
+            row.append(f"{100 * b['success_rate']:.0f} ({b['successes']}/{b['attempts']})" if b else "-")
+        rows.append(row)
+    return markdown_table(["Method", *CATEGORY_ORDER], rows)
+
+
+def plot(results: dict[str, dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cats = ["overall", *CATEGORY_ORDER]
+    fig, ax = plt.subplots(figsize=(9, 4))
+    width = 0.8 / max(1, len(results))
+    for i, (m, s) in enumerate(results.items()):
+        vals = [s["success_rate"]] + [s["by_category"].get(c, {}).get("success_rate", 0) for c in CATEGORY_ORDER]
+        ax.bar(np.arange(len(cats)) + i * width, [100 * v for v in vals], width, label=m)
+    ax.set_xticks(np.arange(len(cats)) + width * (len(results) - 1) / 2, cats)
+    ax.set_ylabel("success %")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8)
+    ax.set_title("Closed-loop grasp success in simulation")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items: int = 12) -> bool:
+    """RGB crops of failed trials with the chosen grasp drawn (no video)."""
+    import cv2
+
+    from ..geometry import GraspRectangle
+
+    tiles = []
+    for r in failures[:max_items]:
+        img = cv2.cvtColor(r["_frame_rgb"], cv2.COLOR_RGB2BGR).copy()
+        if "pixel" in r:
+            p = r["pixel"]
+            rect = GraspRectangle.from_grasp(p["x"], p["y"], p["angle_rad"], max(p["width_px"], 2), 12)
+            cv2.polylines(img, [np.round(rect.points).astype(np.int32)], True, (0, 0, 255), 2)
+            cx, cy = int(p["x"]), int(p["y"])
+            x0, y0 = int(np.clip(cx - 110, 0, img.shape[1] - 220)), int(np.clip(cy - 110, 0, img.shape[0] - 220))
+        else:
+            x0, y0 = 210, 130
+        tile = img[y0:y0 + 220, x0:x0 + 220].copy()
+        label = f"{r['method'][:14]} {r['object'][:16]}"
+        cv2.putText(tile, label, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 255), 1)
+        cv2.putText(tile, r["reason"][:34], (3, 214), cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 255, 255), 1)
+        tiles.append(tile)
+    if not tiles:
+        return False
+    while len(tiles) % per_row:
+        tiles.append(np.zeros_like(tiles[0]))
+    rows = [np.hstack(tiles[i:i + per_row]) for i in range(0, len(tiles), per_row)]
+    cv2.imwrite(str(path), np.vstack(rows))
+    return True
+
+
+def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
+        out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
+        max_trials: int | None = None, cell_factory=None) -> dict:
+    """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials."""
+    from tqdm import tqdm
+
+    from ..sim.objects import object_library
+    from .cell import SimCell
+
+    specs = object_library("test")
+    trials = make_trials(specs, trials_per_object, seed, objects)
+    if max_trials:
+        trials = trials[:max_trials]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    catalogue = {**METHODS, **ABLATIONS}
+    results, failures, records_all = {}, [], {}
+    factory = cell_factory or (lambda sensor: SimCell(sensor=sensor, seed=seed, models_dir=models_dir))
+    cells: dict[str, object] = {}
+    try:
+        for key in methods:
+            if key not in catalogue:
+                raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
+            m = catalogue[key]
+            if m.sensor not in cells:
+                cells[m.sensor] = factory(m.sensor)
+            cell = cells[m.sensor]
+            recs = []
+            bar = tqdm(trials, desc=f"bench grasp {key}", unit="trial")
+            for t in bar:
+                r = run_trial(cell, t, specs[t.object_index], m)
+                recs.append(r)
+                ok = sum(x["success"] for x in recs)
+                bar.set_postfix(success=f"{ok}/{len(recs)}")
+            failures += [r for r in recs if not r["success"]]
+            results[m.label] = summarise(recs)
+            records_all[m.label] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in recs]
+    finally:
+        for c in cells.values():
+            c.close()
+    md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \
+        + table_categories(results) + "\n"
+    print(md, flush=True)
+    (out / "grasp_bench.md").write_text(md)
+    plot(results, out / "grasp_bench.png")
+    contact_sheet(failures, out / "grasp_failures.png")
+    first = next(iter(results.values()))
+    data = {"seed": seed, "trials_per_object": trials_per_object, "objects": len({t.shape_id for t in trials}),
+            "success_rate": first["success_rate"], "trials": first["trials"], "by_category": first["by_category"],
+            "methods": results, "records": records_all}
+    write_json(json_path or out / "grasp_bench.json", data)
+    return data
+
+
+def _nan_to_none(x):
+    return None if x is None or (isinstance(x, float) and math.isnan(x)) else x

@@ -1,0 +1,66 @@
+"""HTTP client of the inference service's POST /grasp (multipart: rgb PNG, depth .npy, camera JSON).
+
+Used by the demo of `make run`, the benchmarks and any Python cell software.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+
+import cv2
+import httpx
+import numpy as np
+
+from .geometry import PinholeCamera, TablePlane
+
+
+def encode_request(rgb: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera,
+                   table_plane: TablePlane | None = None, with_extrinsic: bool = True) -> dict:
+    """Multipart `files` for httpx: rgb as PNG, depth as float32 metres .npy, camera JSON."""
+    ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError("cannot encode rgb as PNG")
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(depth_m, dtype=np.float32))
+    k = camera.intrinsics
+    cam = {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "depth_scale": k.depth_scale}
+    if with_extrinsic:
+        cam["T_world_camera"] = camera.T_world_camera.tolist()
+    if table_plane is not None:
+        cam["table_plane"] = list(table_plane.coefficients)
+    return {
+        "rgb": ("rgb.png", png.tobytes(), "image/png"),
+        "depth": ("depth.npy", buf.getvalue(), "application/octet-stream"),
+        "camera": ("camera.json", json.dumps(cam).encode(), "application/json"),
+    }
+
+
+class GraspClient:
+    """Synchronous client: `grasp(...)` returns the parsed JSON answer (raises on HTTP errors)."""
+
+    def __init__(self, base_url: str, api_key: str | None = None, timeout: float = 30.0):
+        headers = {"X-API-Key": api_key} if api_key else {}
+        self._http = httpx.Client(base_url=base_url, headers=headers, timeout=timeout)
+
+    def grasp(self, rgb, depth_m, camera: PinholeCamera, table_plane: TablePlane | None = None,
+              model: str = "fsg", top_k: int = 5, execute: bool = False, overlay: bool = False,
+              **params) -> dict:
+        q = {"model": model, "top_k": top_k, "execute": str(execute).lower(), "overlay": str(overlay).lower()}
+        q.update({k: v for k, v in params.items() if v is not None})
+        r = self._http.post("/grasp", params=q, files=encode_request(rgb, depth_m, camera, table_plane))
+        if r.status_code >= 400:
+            raise RuntimeError(f"POST /grasp -> {r.status_code}: {r.text[:300]}")
+        return r.json()
+
+    def get(self, path: str) -> httpx.Response:
+        return self._http.get(path)
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
