@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 from pathlib import Path
 
 log = logging.getLogger(__name__)
@@ -103,11 +102,10 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     p.set_defaults(func=_eval)
 
+    _register_release(subparsers)
 
-if __name__ == "__main__":  # pragma: no cover
-    import argparse
 
-    ap = argparse.ArgumentParser(prog="fsg")
-    register(ap.add_subparsers())
-    a = ap.parse_args()
-    sys.exit(a.func(a))
+def _register_release(subparsers) -> None:
+    from .release import register as reg
+
+    reg(subparsers)

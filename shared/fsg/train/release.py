@@ -1,0 +1,125 @@
+"""Make one shipped model: train -> fold + export ONNX -> parity -> eval -> model card.
+
+`fsg release --model NAME --train DIR --test DIR` writes models/NAME.onnx and models/NAME.json
+(the card with the metrics of `fsg eval` on the unseen test split); runs/NAME/ keeps
+checkpoints, history and the eval JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+def data_info(train_dir: str | Path, test_dir: str | Path, n_train: int, n_test: int) -> dict:
+    info = {"train_dir": str(train_dir), "test_dir": str(test_dir), "scenes": {"train": n_train, "test": n_test}}
+    try:
+        from fsg.sim import GENERATOR_VERSION
+
+        info["generator_version"] = GENERATOR_VERSION
+    except ImportError:  # pragma: no cover
+        info["generator_version"] = None
+    for split, d in (("train", train_dir), ("test", test_dir)):
+        meta = _dataset_meta(d)
+        if meta:
+            info[f"{split}_seed"] = meta.get("seed")
+            if meta.get("generator_version"):
+                info["generator_version"] = meta["generator_version"]
+    return info
+
+
+def _dataset_meta(d) -> dict:
+    for name in ("meta.json", "dataset.json", "manifest.json", "info.json"):
+        p = Path(d) / name
+        if p.exists():
+            try:
+                return json.loads(p.read_text())
+            except ValueError:
+                return {}
+    return {}
+
+
+def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs", epochs=30,
+            max_minutes=None, seed=0, train_crop=192, threads=2, patience=6, lr=1e-3,
+            train_cache=None, test_cache=None, command: str | None = None) -> dict:
+    import torch
+
+    from fsg.model.export import check_parity, export_onnx, load_checkpoint, sha256_file
+    from fsg.preprocess import normalise_input
+
+    from .cards import base_card, write_card
+    from .datasets import load_samples_cached
+    from .evaluate import evaluate_model, format_table
+    from .trainer import TrainConfig, input_spec, train
+
+    command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
+    run = Path(runs_dir) / name
+    train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
+    test_samples = load_samples_cached(test_dir, "auto", None, test_cache)
+    cfg = TrainConfig(model=name, epochs=epochs, seed=seed, train_crop=train_crop, threads=threads,
+                      patience=patience, lr=lr, max_minutes=max_minutes)
+    t0 = time.time()
+    summary = train(train_samples, cfg, run)
+    model = load_checkpoint(run / "best.pt")
+    onnx_path = Path(models_dir) / f"{name}.onnx"
+    export_onnx(model, onnx_path)
+    spec = input_spec(name)
+    rnd = np.random.default_rng(0).standard_normal((2, model.spec.in_channels, 300, 300)).astype(np.float32)
+    real = np.stack([normalise_input(s.rgb if "r" in spec["channels"] else None, s.depth, spec)
+                     for s in test_samples[:4]])
+    par_r, par_x = check_parity(model, onnx_path, rnd), check_parity(model, onnx_path, real)
+    card = base_card(name)
+    card["training"] = {
+        "data": data_info(train_dir, test_dir, len(train_samples), len(test_samples)),
+        "hyperparameters": {k: v for k, v in summary["config"].items() if k != "model"},
+        "loss": "sum of per-map MSE (height only where labelled)",
+        "optimizer": "Adam", "autocast": "bf16 (CPU)" if cfg.bf16 else "fp32",
+        "epochs": summary["epochs"], "best_epoch": summary["best_epoch"],
+        "best_val_loss": summary["best_val_loss"], "n_train": summary["n_train"], "n_val": summary["n_val"],
+        "wall_time_s": summary["wall_time_s"], "torch_threads": threads, "torch_version": torch.__version__,
+        "command": command,
+    }
+    card["onnx_sha256"] = sha256_file(onnx_path)
+    card["parity_max_abs"] = {"random": par_r, "real": par_x}
+    write_card(card, onnx_path.with_suffix(".json"))
+    metrics = evaluate_model(onnx_path, test_samples, card, threads=threads)
+    card["metrics"] = {**metrics, "split": "test (unseen objects)"}
+    card["command"] = command
+    write_card(card, onnx_path.with_suffix(".json"))
+    (run / "eval.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    print(format_table(name, metrics))
+    log.info("%s released in %.0f s", name, time.time() - t0)
+    return card
+
+
+def _release(args) -> int:
+    release(args.model, args.train, args.test, args.models, args.runs, args.epochs, args.max_minutes,
+            args.seed, args.train_crop, args.threads, args.patience, args.lr, args.train_cache, args.test_cache)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("release", help="train, export, evaluate a model and write its card into models/")
+    p.add_argument("--model", required=True, choices=["fsg", "ggcnn2-rgbd", "ggcnn2-depth"])
+    p.add_argument("--train", required=True)
+    p.add_argument("--test", required=True)
+    p.add_argument("--models", default="models")
+    p.add_argument("--runs", default="runs")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--max-minutes", type=float, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--train-crop", type=int, default=192)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--patience", type=int, default=6)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--train-cache", default=None)
+    p.add_argument("--test-cache", default=None)
+    p.set_defaults(func=_release)
