@@ -1,0 +1,47 @@
+"""`fsg release` end to end on a tiny Cornell-format dataset: ONNX + a complete model card."""
+
+import json
+
+import cv2
+import numpy as np
+
+from fsg.cli import main
+
+
+def _write_cornell(d, n, seed):
+    rng = np.random.default_rng(seed)
+    d.mkdir(parents=True)
+    for i in range(n):
+        rgb = np.full((480, 640, 3), 80, np.uint8)
+        depth = np.full((480, 640), 0.7, np.float32)
+        x, y = int(rng.integers(280, 360)), int(rng.integers(200, 280))
+        rgb[y - 10:y + 10, x - 30:x + 30] = (200, 50, 50)
+        depth[y - 10:y + 10, x - 30:x + 30] = 0.66
+        cv2.imwrite(str(d / f"pcd{i:04d}r.png"), rgb)
+        cv2.imwrite(str(d / f"pcd{i:04d}d.tiff"), depth)
+        (d / f"pcd{i:04d}cpos.txt").write_text(f"{x} {y - 15}\n{x} {y + 15}\n{x + 8} {y + 15}\n{x + 8} {y - 15}\n")
+
+
+def test_release_writes_onnx_and_card(tmp_path, capsys):
+    _write_cornell(tmp_path / "train", 5, 0)
+    _write_cornell(tmp_path / "test", 2, 1)
+    rc = main(["release", "--model", "ggcnn2-rgbd", "--train", str(tmp_path / "train"), "--test",
+               str(tmp_path / "test"), "--models", str(tmp_path / "models"), "--runs", str(tmp_path / "runs"),
+               "--epochs", "1", "--train-crop", "64", "--threads", "1"])
+    assert rc == 0
+    card = json.loads((tmp_path / "models" / "ggcnn2-rgbd.json").read_text())
+    for key in ("name", "version", "architecture", "input", "output", "postprocess", "training", "metrics",
+                "onnx_sha256", "command"):
+        assert key in card, key
+    assert card["input"]["channels"] == ["depth", "r", "g", "b"]
+    assert card["output"]["maps"] == ["quality", "cos2", "sin2", "width"]
+    assert 0.0 <= card["metrics"]["grasp_accuracy"] <= 1.0 and card["metrics"]["scenes"] == 2
+    assert max(card["parity_max_abs"]["real"].values()) < 1e-4
+    from fsg.model.export import sha256_file
+
+    assert card["onnx_sha256"] == sha256_file(tmp_path / "models" / "ggcnn2-rgbd.onnx")
+    assert "model ggcnn2-rgbd" in capsys.readouterr().out
+    # eval CLI on the produced model writes JSON
+    rc = main(["eval", "--model", str(tmp_path / "models" / "ggcnn2-rgbd.onnx"), "--data", str(tmp_path / "test"),
+               "--json", str(tmp_path / "m.json"), "--threads", "1"])
+    assert rc == 0 and json.loads((tmp_path / "m.json").read_text())["scenes"] == 2
