@@ -1,0 +1,402 @@
+"""`SimWorld`: the PyBullet world of the cell (DIRECT mode, headless) and its overhead camera.
+
+World frame (DESIGN.md): z up, metres, table top z = 0 (a 1.4 x 1.0 m slab), basket centred at
+(0, 0.40, 0) (inner 0.20 x 0.20 m, walls 0.08 m), objects dropped in |x|, |y| <= 0.15 m.
+Camera: at (0, 0, 1.0) looking straight down (optical x = world +x, optical y = world -y,
+optical z = world -z), 640 x 480 with `fsg.geometry.D435_640x480` intrinsics. The OpenGL
+projection is built from the pinhole intrinsics so that a world point projects to exactly the
+pixel `PinholeCamera.world_to_pixel` gives (pixel centres at integer coordinates).
+
+`capture()` renders once with TinyRenderer (RGB, depth buffer, segmentation), converts the
+depth buffer to metric depth along the optical axis (`depth_ideal`), applies the fuzzy-depth
+sensor model (`fsg.sim.sensor`) and composites the RGB of transparent / specular materials.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+
+from ..geometry import D435_640x480, CameraIntrinsics, PinholeCamera, TablePlane
+from .objects import ObjectSpec, Part
+from .sensor import SensorConfig, composite_rgb, fuzzy_depth, table_texture
+
+WORKSPACE_HALF = 0.15
+TABLE_HALF = (0.70, 0.50, 0.025)
+BASKET_CENTER = (0.0, 0.40, 0.0)
+BASKET_INNER = 0.20
+BASKET_WALL_H = 0.08
+BASKET_WALL_T = 0.01
+CAMERA_POS = (0.0, 0.0, 1.0)
+NEAR, FAR = 0.05, 3.0
+
+
+def default_camera(height: float = CAMERA_POS[2], intrinsics: CameraIntrinsics = D435_640x480) -> PinholeCamera:
+    """The overhead camera of the layout: p_world = T @ p_camera."""
+    T = np.eye(4)
+    T[:3, :3] = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # columns: camera axes in world
+    T[:3, 3] = (CAMERA_POS[0], CAMERA_POS[1], height)
+    return PinholeCamera(intrinsics, T)
+
+
+def projection_matrix(k: CameraIntrinsics, near: float = NEAR, far: float = FAR) -> np.ndarray:
+    """OpenGL projection (row-major 4x4) equivalent to the pinhole intrinsics (pixel centres at ints)."""
+    W, H = float(k.width), float(k.height)
+    return np.array([
+        [2 * k.fx / W, 0.0, 1.0 - (2 * k.cx + 1) / W, 0.0],
+        [0.0, 2 * k.fy / H, (2 * k.cy + 1) / H - 1.0, 0.0],
+        [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+        [0.0, 0.0, -1.0, 0.0],
+    ])
+
+
+def view_matrix(camera: PinholeCamera) -> np.ndarray:
+    """OpenGL view matrix (row-major 4x4): world -> GL camera (x right, y up, looking along -z)."""
+    T_gl = camera.T_world_camera @ np.diag([1.0, -1.0, -1.0, 1.0])
+    return np.linalg.inv(T_gl)
+
+
+def depth_buffer_to_metres(buf: np.ndarray, near: float = NEAR, far: float = FAR) -> np.ndarray:
+    """OpenGL depth buffer (0..1) -> depth along the optical axis (metres), float32."""
+    b = np.asarray(buf, dtype=np.float64)
+    return (far * near / (far - (far - near) * b)).astype(np.float32)
+
+
+@dataclass
+class VisibleObject:
+    """An object in a captured frame: body id, its spec, its pixel count and true max height (m)."""
+
+    body_id: int
+    spec: ObjectSpec
+    pixels: int
+    max_height_m: float
+
+    @property
+    def categories(self) -> frozenset:
+        return self.spec.categories
+
+
+@dataclass
+class SimFrame:
+    """One capture. rgb (H, W, 3) uint8; depth (H, W) float32 metres along the optical axis, the
+    fuzzy sensor output (0 = invalid); depth_ideal (H, W) float32 true depth; seg (H, W) int32
+    body id per pixel (-1 background, the table / basket ids are in `static_ids`); camera with
+    T_world_camera; table_plane in the camera frame; objects: the visible objects."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    depth_ideal: np.ndarray
+    seg: np.ndarray
+    camera: PinholeCamera
+    table_plane: TablePlane
+    objects: list[VisibleObject] = field(default_factory=list)
+    static_ids: tuple[int, ...] = ()
+    sensor: str = "fuzzy"
+
+    def object(self, body_id: int) -> VisibleObject:
+        for o in self.objects:
+            if o.body_id == body_id:
+                return o
+        raise KeyError(f"body {body_id} is not visible in this frame")
+
+
+class SimWorld:
+    """The simulated cell: table, basket, dropped objects and the overhead fuzzy-depth camera.
+
+    seed: seeds the sensor noise and the table texture of each capture sequence;
+    sensor: "fuzzy" (D435-like artefacts) or "ideal" (true depth, same composited RGB);
+    client: an existing PyBullet physics client id to build into (else a new DIRECT one).
+    """
+
+    def __init__(self, seed: int = 0, sensor: str = "fuzzy", client: int | None = None,
+                 camera: PinholeCamera | None = None, sensor_config: SensorConfig | None = None,
+                 time_step: float = 1.0 / 240.0):
+        if sensor not in ("fuzzy", "ideal"):
+            raise ValueError(f"sensor must be 'fuzzy' or 'ideal', got {sensor!r}")
+        self.sensor = sensor
+        self.sensor_config = sensor_config or SensorConfig()
+        self.rng = np.random.default_rng(seed)
+        self._own_client = client is None
+        self.client = pb.connect(pb.DIRECT) if client is None else int(client)
+        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        pb.setTimeStep(time_step, physicsClientId=self.client)
+        self._time_step = time_step
+        self.camera = camera or default_camera()
+        self._proj = projection_matrix(self.camera.intrinsics).T.flatten().tolist()  # column-major
+        self._view = view_matrix(self.camera).T.flatten().tolist()
+        self._specs: dict[int, ObjectSpec] = {}
+        self._shape_cache: dict[tuple, tuple[int, int]] = {}
+        self.table_id = self._build_table()
+        self.basket_id = self._build_basket()
+        self.table_rgb = np.array([0.55, 0.45, 0.35])
+        self.new_table_appearance()
+
+    def reset(self) -> None:
+        """Empty the physics world and rebuild table and basket (bit-identical scenes per seed).
+
+        Only for a world this object created (it resets the whole PyBullet client)."""
+        if not self._own_client:
+            self.remove_all()
+            return
+        pb.resetSimulation(physicsClientId=self.client)
+        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        pb.setTimeStep(self._time_step, physicsClientId=self.client)
+        self._specs.clear()
+        self._shape_cache.clear()
+        self.table_id = self._build_table()
+        self.basket_id = self._build_basket()
+
+    # ------------------------------------------------------------------ static bodies
+    def _build_table(self) -> int:
+        c = self.client
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=TABLE_HALF, rgbaColor=(0.6, 0.5, 0.4, 1),
+                                   physicsClientId=c)
+        b = pb.createMultiBody(0, col, vis, basePosition=(0, 0, -TABLE_HALF[2]), physicsClientId=c)
+        pb.changeDynamics(b, -1, lateralFriction=0.8, physicsClientId=c)
+        return b
+
+    def _build_basket(self) -> int:
+        c = self.client
+        a, h, t = BASKET_INNER / 2, BASKET_WALL_H, BASKET_WALL_T
+        half = [(a + t, a + t, 0.002)]
+        pos = [(0, 0, 0.002)]
+        for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            half.append((t / 2, a + t, h / 2) if sx else (a + t, t / 2, h / 2))
+            pos.append((sx * (a + t / 2), sy * (a + t / 2), h / 2))
+        n = len(half)
+        col = pb.createCollisionShapeArray([pb.GEOM_BOX] * n, halfExtents=half, collisionFramePositions=pos,
+                                           physicsClientId=c)
+        vis = pb.createVisualShapeArray([pb.GEOM_BOX] * n, halfExtents=half, visualFramePositions=pos,
+                                        rgbaColors=[(0.25, 0.35, 0.6, 1)] * n, physicsClientId=c)
+        return pb.createMultiBody(0, col, vis, basePosition=BASKET_CENTER, physicsClientId=c)
+
+    def new_table_appearance(self, rng: np.random.Generator | None = None) -> None:
+        """Random table colour (wood / grey / white-ish) and texture for the next captures."""
+        rng = self.rng if rng is None else rng
+        choices = np.array([[0.62, 0.48, 0.34], [0.55, 0.55, 0.55], [0.80, 0.78, 0.74], [0.35, 0.38, 0.42],
+                            [0.70, 0.60, 0.45]])
+        self.table_rgb = np.clip(choices[int(rng.integers(len(choices)))] + rng.uniform(-0.06, 0.06, 3), 0, 1)
+        self._texture_seed = int(rng.integers(2**31))
+
+    # ------------------------------------------------------------------ objects
+    def _shapes(self, spec: ObjectSpec) -> tuple[int, int]:
+        key = (spec.shape_id, spec.parts)
+        if key in self._shape_cache:
+            return self._shape_cache[key]
+        c = self.client
+        kw_c = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[], fileNames=[], meshScales=[],
+                    collisionFramePositions=[], collisionFrameOrientations=[])
+        kw_v = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[], fileNames=[], meshScales=[],
+                    visualFramePositions=[], visualFrameOrientations=[], rgbaColors=[])
+        for p in spec.parts:
+            st, he, r, ln, fn, ms = _part_args(p)
+            for kw in (kw_c, kw_v):
+                kw["shapeTypes"].append(st)
+                kw["halfExtents"].append(he)
+                kw["radii"].append(r)
+                kw["lengths"].append(ln)
+                kw["fileNames"].append(fn)
+                kw["meshScales"].append(ms)
+            kw_c["collisionFramePositions"].append(p.pos)
+            kw_c["collisionFrameOrientations"].append(p.quat)
+            kw_v["visualFramePositions"].append(p.pos)
+            kw_v["visualFrameOrientations"].append(p.quat)
+            kw_v["rgbaColors"].append((*spec.rgba[:3], 1.0))
+        col = pb.createCollisionShapeArray(physicsClientId=c, **kw_c)
+        vis = pb.createVisualShapeArray(physicsClientId=c, **kw_v)
+        if col < 0 or vis < 0:
+            raise RuntimeError(f"pybullet could not build the shapes of {spec.shape_id}")
+        self._shape_cache[key] = (col, vis)
+        return col, vis
+
+    def add_object(self, spec: ObjectSpec, position, orientation=(0, 0, 0, 1)) -> int:
+        """Create the body of `spec` at a world pose (position m, quaternion xyzw); returns its id."""
+        col, vis = self._shapes(spec)
+        c = self.client
+        b = pb.createMultiBody(spec.mass, col, vis, basePosition=position, baseOrientation=orientation,
+                               physicsClientId=c)
+        pb.changeDynamics(b, -1, lateralFriction=spec.friction, spinningFriction=0.001, rollingFriction=0.0005,
+                          restitution=0.05, linearDamping=0.1, angularDamping=0.2, physicsClientId=c)
+        self._specs[b] = spec
+        return b
+
+    def spawn(self, specs: list[ObjectSpec], rng: np.random.Generator, settle_steps: int = 240,
+              max_steps: int = 720) -> list[int]:
+        """Drop objects at random poses over the workspace (one after the other), then settle.
+
+        Objects are placed with a random yaw, upright with probability `spec.upright_prob` else
+        tumbled, |x|, |y| <= 0.15 - half their size, a few centimetres above the table (or the
+        objects already there). Objects that leave the workspace while settling are pulled back.
+        """
+        ids = []
+        for spec in specs:
+            if rng.uniform() < spec.upright_prob:
+                q = pb.getQuaternionFromEuler((0, 0, rng.uniform(-math.pi, math.pi)))
+            else:
+                q = pb.getQuaternionFromEuler((rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi),
+                                               rng.uniform(-math.pi, math.pi)))
+            r = 0.5 * math.hypot(spec.dims[0], spec.dims[1])
+            lim = max(0.02, WORKSPACE_HALF - min(r, 0.06))
+            x, y = rng.uniform(-lim, lim, 2)
+            z = 0.5 * max(spec.dims) + 0.005 + 0.04 * len(ids)
+            ids.append(self.add_object(spec, (float(x), float(y), float(z)), q))
+            self.step(40)
+        self.settle(settle_steps, max_steps)
+        for b in ids:
+            (x, y, z), q = pb.getBasePositionAndOrientation(b, physicsClientId=self.client)
+            if abs(x) > WORKSPACE_HALF or abs(y) > WORKSPACE_HALF:
+                x, y = float(np.clip(x, -0.12, 0.12)), float(np.clip(y, -0.12, 0.12))
+                pb.resetBasePositionAndOrientation(b, (x, y, z + 0.01), q, physicsClientId=self.client)
+                self.settle(120, 240)
+        return ids
+
+    def settle(self, min_steps: int = 240, max_steps: int = 720, v_tol: float = 0.005) -> None:
+        """Step at least `min_steps` and until all objects are slower than v_tol (m/s, rad/s)."""
+        self.step(min_steps)
+        n = min_steps
+        while n < max_steps:
+            moving = False
+            for b in self._specs:
+                v, w = pb.getBaseVelocity(b, physicsClientId=self.client)
+                if max(map(abs, v)) > v_tol or max(map(abs, w)) > 10 * v_tol:
+                    moving = True
+                    break
+            if not moving:
+                return
+            self.step(60)
+            n += 60
+
+    def remove_all(self) -> None:
+        for b in list(self._specs):
+            pb.removeBody(b, physicsClientId=self.client)
+        self._specs.clear()
+
+    def remove(self, body_id: int) -> None:
+        pb.removeBody(body_id, physicsClientId=self.client)
+        self._specs.pop(body_id, None)
+
+    @property
+    def object_ids(self) -> list[int]:
+        return list(self._specs)
+
+    def object_spec(self, body_id: int) -> ObjectSpec:
+        try:
+            return self._specs[body_id]
+        except KeyError:
+            raise KeyError(f"body {body_id} is not an object of this world") from None
+
+    def object_pose(self, body_id: int):
+        return pb.getBasePositionAndOrientation(body_id, physicsClientId=self.client)
+
+    def object_height_above_table(self, body_id: int) -> float:
+        """Height (m) of the lowest point of the body's bounding box above the table (z = 0)."""
+        lo, _ = pb.getAABB(body_id, physicsClientId=self.client)
+        return float(lo[2])
+
+    def object_top_height(self, body_id: int) -> float:
+        _, hi = pb.getAABB(body_id, physicsClientId=self.client)
+        return float(hi[2])
+
+    def is_in_basket(self, body_id: int) -> bool:
+        """True when the body's centre lies inside the basket walls and below their top."""
+        (x, y, z), _ = pb.getBasePositionAndOrientation(body_id, physicsClientId=self.client)
+        a = BASKET_INNER / 2
+        return abs(x - BASKET_CENTER[0]) <= a and abs(y - BASKET_CENTER[1]) <= a and 0.0 <= z <= BASKET_WALL_H + 0.05
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(int(n)):
+            pb.stepSimulation(physicsClientId=self.client)
+
+    # ------------------------------------------------------------------ camera
+    @property
+    def table_plane_camera(self) -> TablePlane:
+        """The table plane z = 0 in the camera frame."""
+        return _plane_world_to_camera(self.camera)
+
+    def render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rgb uint8 (H, W, 3), true depth float32 m, seg int32) of one TinyRenderer pass."""
+        k = self.camera.intrinsics
+        _, _, rgba, buf, seg = pb.getCameraImage(
+            k.width, k.height, viewMatrix=self._view, projectionMatrix=self._proj,
+            renderer=pb.ER_TINY_RENDERER, shadow=0, lightDirection=(0.3, 0.2, 1.0),
+            lightAmbientCoeff=0.55, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
+            physicsClientId=self.client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[..., :3]
+        depth = depth_buffer_to_metres(np.asarray(buf, dtype=np.float32).reshape(k.height, k.width))
+        seg = np.asarray(seg, dtype=np.int32).reshape(k.height, k.width)
+        return rgb, depth, seg
+
+    def capture(self, rng: np.random.Generator | None = None) -> SimFrame:
+        """Render the scene and apply the sensor model (`self.sensor`) and the RGB compositing."""
+        rng = self.rng if rng is None else rng
+        rgb, depth_ideal, seg = self.render()
+        static = (self.table_id, self.basket_id)
+        materials = {b: s.material for b, s in self._specs.items()}
+        tex = table_texture(depth_ideal.shape, self.table_rgb, self._texture_seed)
+        rgb = composite_rgb(rgb, depth_ideal, seg, materials, self.camera.intrinsics, rng,
+                            table_id=self.table_id, table_image=tex, cfg=self.sensor_config,
+                            tints={b: s.rgba for b, s in self._specs.items()})
+        if self.sensor == "fuzzy":
+            depth = fuzzy_depth(depth_ideal, seg, materials, rng, self.sensor_config,
+                                intrinsics=self.camera.intrinsics, table_depth=self.table_depth_image())
+        else:
+            depth = depth_ideal.copy()
+        seg_out = seg.copy()
+        seg_out[np.isin(seg, static) | (seg < 0)] = -1
+        objs = []
+        plane_depth = self.table_depth_image()
+        height = (plane_depth - depth_ideal)  # exact for a camera looking straight down
+        for b, spec in self._specs.items():
+            m = seg_out == b
+            n = int(m.sum())
+            if n:
+                objs.append(VisibleObject(b, spec, n, float(height[m].max())))
+        return SimFrame(rgb=rgb, depth=depth.astype(np.float32), depth_ideal=depth_ideal, seg=seg_out,
+                        camera=self.camera, table_plane=_plane_world_to_camera(self.camera), objects=objs,
+                        static_ids=static, sensor=self.sensor)
+
+    def table_depth_image(self) -> np.ndarray:
+        """Depth (m) of the table plane z = 0 at every pixel, float32 (H, W)."""
+        if not hasattr(self, "_table_depth"):
+            k = self.camera.intrinsics
+            vv, uu = np.mgrid[0:k.height, 0:k.width]
+            self._table_depth = _plane_world_to_camera(self.camera).depth_at(k, uu, vv).astype(np.float32)
+        return self._table_depth
+
+    def close(self) -> None:
+        if self._own_client and self.client is not None:
+            try:
+                pb.disconnect(physicsClientId=self.client)
+            except pb.error:
+                pass
+            self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _plane_world_to_camera(camera: PinholeCamera) -> TablePlane:
+    """The world plane z = 0 expressed in the camera frame (n . p + d = 0)."""
+    R, t = camera.T_world_camera[:3, :3], camera.T_world_camera[:3, 3]
+    n_c = R.T @ np.array([0.0, 0.0, 1.0])
+    d = float(t[2])  # height of the camera above z = 0: n_w . t + 0
+    return TablePlane(tuple(n_c), d)
+
+
+def _part_args(p: Part):
+    if p.kind == "box":
+        return pb.GEOM_BOX, list(p.size), 0.0, 0.0, "", [1, 1, 1]
+    if p.kind == "cylinder":
+        return pb.GEOM_CYLINDER, [0, 0, 0], float(p.size[0]), float(p.size[1]), "", [1, 1, 1]
+    if p.kind == "sphere":
+        return pb.GEOM_SPHERE, [0, 0, 0], float(p.size[0]), 0.0, "", [1, 1, 1]
+    if p.kind == "mesh":
+        return pb.GEOM_MESH, [0, 0, 0], 0.0, 0.0, p.mesh, list(p.size)
+    raise ValueError(f"unknown part kind {p.kind!r}")
