@@ -29,7 +29,7 @@ def check_content_type(content_type: str | None) -> bytes:
     if ctype != b"multipart/form-data":
         shown = (content_type or "none")[:60]
         raise ApiError(415, "unsupported_media_type",
-                       f"content type must be multipart/form-data with parts rgb, depth, camera (got {shown})",
+                       f"Content-Type must be multipart/form-data with parts rgb, depth, camera (got {shown})",
                        "content-type")
     boundary = params.get(b"boundary")
     if not boundary:

@@ -33,14 +33,13 @@ def free_port() -> int:
 
 
 def write_card(models_dir: Path, name: str, version: str = "random-test") -> None:
+    """The card of the release tooling (fsg.train.cards.base_card) for a test-time export."""
     from fsg.model.export import sha256_file
-    from fsg.model.networks import HEIGHT_SCALE_M, SPECS, WIDTH_SCALE_PX
+    from fsg.train.cards import base_card, write_card as _write
 
-    card = {"name": name, "version": version, "onnx_sha256": sha256_file(models_dir / f"{name}.onnx"),
-            "input": {"size": 300, "channels": list(SPECS[name].channels)},
-            "output": {"width_scale_px": WIDTH_SCALE_PX, "height_scale_m": HEIGHT_SCALE_M},
-            "postprocess": {}}
-    (models_dir / f"{name}.json").write_text(json.dumps(card, indent=1))
+    card = base_card(name, version)
+    card["onnx_sha256"] = sha256_file(models_dir / f"{name}.onnx")
+    _write(card, models_dir / f"{name}.json")
 
 
 @pytest.fixture(scope="session")
