@@ -33,7 +33,7 @@ def check_content_type(content_type: str | None) -> bytes:
                        "content-type")
     boundary = params.get(b"boundary")
     if not boundary:
-        raise ApiError(400, "bad_multipart", "multipart/form-data without a boundary", "content-type")
+        raise ApiError(400, "bad_multipart", "Content-Type: multipart/form-data without a boundary", "content-type")
     return boundary
 
 
