@@ -27,6 +27,7 @@ from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 
 import fsg
 from fsg.schemas import ErrorResponse, GraspResponse
@@ -266,7 +267,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         state.admitted += 1
         state.metrics.queue_depth.set(state.admitted)
         try:
-            parts = await read_parts(request.stream(), boundary, s.max_upload_bytes)
+            try:
+                parts = await read_parts(request.stream(), boundary, s.max_upload_bytes)
+            except ClientDisconnect:
+                raise ApiError(400, "client_disconnected", "body: the client went away during the upload",
+                               "body") from None
             for name in ("rgb", "depth", "camera"):
                 if name not in parts:
                     raise ApiError(422, "missing_part", f"{name}: multipart part is missing", name)
