@@ -41,18 +41,39 @@ class SoftGripperParams:
     distal_length: float = 0.040
     link_mass: float = 0.015
     max_opening: float = 0.11  # pad gap when fully open
-    max_force: float = 15.0  # squeeze force per finger at pressure 1
+    max_force: float = 3.0  # squeeze force per finger at pressure 1
     slide_speed: float = 0.20  # m/s, closing / opening speed of the soft joints
-    joint_torque: float = 0.35  # yield torque of the finger's spring joints
+    joint_torque: float = 0.5  # yield torque of the finger's spring joints
     joint_gain: float = 0.25  # position gain of the spring joints (stiffness)
-    rest_curl: float = 0.06  # rad, inward curl of each spring joint at pressure 0
-    pressure_curl: float = 0.18  # rad, extra inward curl of each joint at pressure 1
+    # Rest angles (rad, + inwards) of the spring joints at pressure 0 and their change at
+    # pressure 1: the fingers curl inwards ("\\ /"), so pressed on the table they bend further
+    # in, and the thin nail on the inner side of each fingertip is their lowest point: closing
+    # along the table it slides under a flat object's rim and lifts it (paper Fig. 4).
+    proximal_rest: float = 0.05
+    proximal_pressure_curl: float = 0.0
+    distal_rest: float = 0.10
+    distal_pressure_curl: float = 0.0
+    nail_thickness: float = 0.002  # thin stiff rim on the inner side of each fingertip
+    nail_protrusion: float = 0.003  # how far the nail extends beyond the distal segment
     pad_friction: float = 1.2
     open_margin: float = 0.02  # opening beyond the planned width when approaching
 
+    slider_height: float = 0.008
+
     @property
     def tcp_offset(self) -> float:
-        return self.palm_size[2] + self.proximal_length + self.distal_length
+        """Flange-to-fingertip distance along the gripper z of the straight fingers (m)."""
+        return self.palm_size[2] + self.slider_height + self.proximal_length + self.distal_length + self.nail_protrusion
+
+    @property
+    def finger_length(self) -> float:
+        return self.proximal_length + self.distal_length + self.nail_protrusion
+
+    def tip_inset(self, pressure: float = 0.0) -> float:
+        """How far (m) each fingertip's inner edge sits inwards of its slide at the rest curl."""
+        a1 = self.proximal_rest + self.proximal_pressure_curl * pressure
+        a2 = a1 + self.distal_rest + self.distal_pressure_curl * pressure
+        return self.proximal_length * np.sin(a1) + (self.distal_length + self.nail_protrusion) * np.sin(a2)
 
 
 def _box(size, xyz, rgba=(0.85, 0.85, 0.88, 1.0)):
@@ -81,7 +102,8 @@ def gripper_urdf(params: SoftGripperParams = SoftGripperParams()) -> str:
              f'<link name="palm">{_inertial(P.palm_mass, P.palm_size)}'
              f'{_box(P.palm_size, (0, 0, pz / 2), (0.25, 0.25, 0.28, 1))}</link>']
     for side, sx in (("left", -1.0), ("right", 1.0)):
-        slider = (t, w, 0.008)
+        slider = (t, w, P.slider_height)
+        nail = (P.nail_thickness, w, 0.010 + P.nail_protrusion)
         prox = (t, w, P.proximal_length)
         dist = (t, w, P.distal_length)
         # Positive slide = opening (away from the centre); positive bend = inwards.
@@ -92,7 +114,7 @@ def gripper_urdf(params: SoftGripperParams = SoftGripperParams()) -> str:
             f'<dynamics damping="0.5"/></joint>',
             f'<link name="{side}_base">{_inertial(P.link_mass, slider)}{_box(slider, (0, 0, 0.004))}</link>',
             f'<joint name="{side}_proximal" type="revolute"><parent link="{side}_base"/>'
-            f'<child link="{side}_proximal"/><origin xyz="0 0 0.008"/><axis xyz="0 {-sx} 0"/>'
+            f'<child link="{side}_proximal"/><origin xyz="0 0 {P.slider_height:.5f}"/><axis xyz="0 {-sx} 0"/>'
             f'<limit lower="-0.8" upper="0.9" effort="{P.joint_torque}" velocity="6"/>'
             f'<dynamics damping="0.01"/></joint>',
             f'<link name="{side}_proximal">{_inertial(P.link_mass, prox)}'
@@ -102,7 +124,9 @@ def gripper_urdf(params: SoftGripperParams = SoftGripperParams()) -> str:
             f'<limit lower="-0.8" upper="1.0" effort="{P.joint_torque}" velocity="6"/>'
             f'<dynamics damping="0.01"/></joint>',
             f'<link name="{side}_distal">{_inertial(P.link_mass, dist)}'
-            f'{_box(dist, (0, 0, P.distal_length / 2), (0.95, 0.45, 0.2, 1))}</link>',
+            f'{_box(dist, (0, 0, P.distal_length / 2), (0.95, 0.45, 0.2, 1))}'
+            f'{_box(nail, (-sx * (t - P.nail_thickness) / 2, 0, P.distal_length + P.nail_protrusion - nail[2] / 2), (0.9, 0.9, 0.9, 1))}'
+            f'</link>',
         ]
     parts.append("</robot>")
     return "".join(parts)
@@ -155,8 +179,8 @@ class SoftGripper:
                              rollingFriction=0.0, frictionAnchor=True, physicsClientId=client)
         for j in self.slides:
             p.resetJointState(self.body, j, params.max_opening / 2, physicsClientId=client)
-        for j in self.bends:
-            p.resetJointState(self.body, j, params.rest_curl, physicsClientId=client)
+        for j, rest in zip(self.bends, self._rest_angles(0.0), strict=True):
+            p.resetJointState(self.body, j, rest, physicsClientId=client)
         self._apply()
 
     # ------------------------------------------------------------------ mounting
@@ -187,7 +211,7 @@ class SoftGripper:
         """Release and pre-shape the opening to `width` + margin (m), clamped to the maximum."""
         P = self.params
         gap = P.max_opening if width is None else min(P.max_opening, max(0.0, width + P.open_margin))
-        self._target_half = gap / 2
+        self._target_half = min(P.max_opening / 2, gap / 2 + P.tip_inset(0.0))
         self._pressure = 0.0
         self._closing = False
         self._apply()
@@ -206,11 +230,17 @@ class SoftGripper:
             p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=self._target_half,
                                     force=force, maxVelocity=P.slide_speed, positionGain=0.3,
                                     velocityGain=1.0, physicsClientId=self.client)
-        curl = P.rest_curl + P.pressure_curl * (self._pressure if self._closing else 0.0)
-        for j in self.bends:
+        angles = self._rest_angles(self._pressure if self._closing else 0.0)
+        for j, curl in zip(self.bends, angles, strict=True):
             p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=curl,
                                     force=P.joint_torque, maxVelocity=6.0, positionGain=P.joint_gain,
                                     velocityGain=1.0, physicsClientId=self.client)
+
+    def _rest_angles(self, pressure: float) -> list[float]:
+        P = self.params
+        prox = P.proximal_rest + P.proximal_pressure_curl * pressure
+        dist = P.distal_rest + P.distal_pressure_curl * pressure
+        return [prox, dist, prox, dist]  # order of self.bends
 
     # ------------------------------------------------------------------ state
     def opening(self) -> float:
@@ -227,7 +257,7 @@ class SoftGripper:
             pos, orn = p.getLinkState(self.body, j, computeForwardKinematics=True,
                                       physicsClientId=self.client)[4:6]
             R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
-            out.append(np.array(pos) + R @ np.array([0, 0, self.params.distal_length]))
+            out.append(np.array(pos) + R @ np.array([0, 0, self.params.distal_length + self.params.nail_protrusion]))
         return np.array(out)
 
     def touching(self, body: int) -> bool:
