@@ -130,6 +130,18 @@ def _unpack_scene(z: dict, j: int, meta: dict) -> dict:
     return out
 
 
+def _savez(path: Path, arrays: dict, level: int = 1) -> None:
+    """np.savez with a chosen zlib level (1: fast, about 3x smaller than raw; 0: stored)."""
+    import zipfile
+
+    comp = zipfile.ZIP_DEFLATED if level > 0 else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, "w", compression=comp, compresslevel=level if level > 0 else None,
+                         allowZip64=True) as zf:
+        for key, val in arrays.items():
+            with zf.open(key + ".npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(val), allow_pickle=False)
+
+
 def _shard_path(out: Path, k: int) -> Path:
     return out / f"shard_{k:05d}.npz"
 
@@ -170,8 +182,7 @@ def _make_shard(args) -> tuple[int, int, float]:
     arrays = _pack_shard(scenes, meta)
     path = _shard_path(Path(out), k)
     tmp = path.with_suffix(".tmp.npz")
-    with open(tmp, "wb") as f:
-        (np.savez_compressed if compress else np.savez)(f, **arrays)
+    _savez(tmp, arrays, level=1 if compress else 0)
     os.replace(tmp, path)
     return k, n, time.perf_counter() - t0
 

@@ -157,7 +157,10 @@ def object_grasps(body_id: int, seg: np.ndarray, height: np.ndarray, depth: np.n
             px = cx + xc * u[0] + yc * v[0]
             py = cy + xc * u[1] + yc * v[1]
             w_px = float(width[r])
-            rect = GraspRectangle.from_grasp(px, py, theta, w_px, jaw).points
+            hw_, hl_ = w_px / 2.0, jaw / 2.0
+            c_ = np.array([px, py])
+            rect = np.stack([c_ - u * hw_ - v * hl_, c_ + u * hw_ - v * hl_, c_ + u * hw_ + v * hl_,
+                             c_ - u * hw_ + v * hl_])  # == GraspRectangle.from_grasp(...).points
             if rect[:, 0].min() < 0 or rect[:, 1].min() < 0 or rect[:, 0].max() > W - 1 or rect[:, 1].max() > H - 1:
                 continue
             out["rects"].append(rect)
@@ -190,12 +193,23 @@ def concat_labels(parts: list[GraspLabels]) -> GraspLabels:
                          ("rects", "centres", "angles", "widths_px", "jaw_px", "heights_m", "body_ids")))
 
 
+_TD_CACHE: dict = {}
+
+
+def table_depth_image(plane, intrinsics) -> np.ndarray:
+    """Depth (m, float32 (H, W)) of the table plane at every pixel (cached per plane)."""
+    key = (plane.coefficients, intrinsics)
+    if key not in _TD_CACHE:
+        vv, uu = np.mgrid[0:intrinsics.height, 0:intrinsics.width]
+        if len(_TD_CACHE) > 8:
+            _TD_CACHE.clear()
+        _TD_CACHE[key] = plane.depth_at(intrinsics, uu, vv).astype(np.float32)
+    return _TD_CACHE[key]
+
+
 def scene_grasps(frame, cfg: LabelConfig | None = None) -> GraspLabels:
     """Labels of every visible object of a `SimFrame` (true geometry: depth_ideal, seg)."""
-    plane = frame.table_plane
-    k = frame.camera.intrinsics
-    vv, uu = np.mgrid[0:k.height, 0:k.width]
-    table_depth = plane.depth_at(k, uu, vv).astype(np.float32)
+    table_depth = table_depth_image(frame.table_plane, frame.camera.intrinsics)
     height = np.clip(table_depth - frame.depth_ideal, 0.0, None)
     return concat_labels([object_grasps(o.body_id, frame.seg, height, frame.depth_ideal, frame.camera, cfg)
                           for o in frame.objects])

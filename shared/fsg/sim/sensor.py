@@ -28,6 +28,7 @@ studio environment with sharp highlights; then adds vignetting and pixel noise.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, replace
 
 import cv2
@@ -54,6 +55,7 @@ class SensorConfig:
     edge_jump_m: float = 0.008  # a neighbour differing by more than this marks a depth edge
     edge_dropout: float = 0.35  # probability an edge pixel is invalid
     edge_flying: float = 0.25  # probability an edge pixel mixes fore- and background depth
+    edge_near_side: float = 0.25  # relative rate of both effects on the near side of an edge
     stereo_shadow: bool = True  # invalidate pixels hidden from the second imager
     # low relief (flat objects)
     relief_window_px: int = 15
@@ -199,7 +201,7 @@ def fuzzy_depth(depth_ideal: np.ndarray, seg: np.ndarray, materials_by_body: dic
             dist = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3)
             back = table_depth[y0:y1, x0:x1]
             band = np.clip(1.0 - dist / cfg.transparent_edge_band_px, 0.0, 1.0)
-            refr = cfg.transparent_refraction_m * band * (smooth_noise(shape, cfg.hole_scale_px, rng) * 0.6 + 0.5)
+            refr = cfg.transparent_refraction_m * band * (np.abs(smooth_noise(shape, cfg.hole_scale_px, rng)) * 0.6 + 0.2)
             out = back + refr
             surf = rng.uniform(size=shape) < cfg.transparent_surface
             out = np.where(surf, zt, out)
@@ -227,20 +229,29 @@ def fuzzy_depth(depth_ideal: np.ndarray, seg: np.ndarray, materials_by_body: dic
             zc[spike] = zt[spike] + off[spike]
         invalid[y0:y1, x0:x1] |= inv
 
+    z_apparent = z.copy()
     # 3) noise: per pixel + correlated bias, both ~ z^2
     z2 = z * z
-    z = z + cfg.sigma_1m * z2 * rng.standard_normal((H, W)).astype(np.float32)
+    z = z + cfg.sigma_1m * z2 * rng.standard_normal((H, W), dtype=np.float32)
     z = z + cfg.bias_sigma_1m * z2 * smooth_noise((H, W), cfg.bias_scale_px, rng)
 
-    # 4) depth edges of the true geometry: dropouts and flying pixels
-    emax = cv2.dilate(z0, np.ones((3, 3), np.uint8))
-    emin = cv2.erode(z0, np.ones((3, 3), np.uint8))
-    edge = (emax - emin) > cfg.edge_jump_m
+    # 4) depth edges of the apparent geometry (what the matcher sees): dropouts and flying pixels,
+    #    mostly on the far side of an edge (the matching window straddles the nearer surface)
+    za = np.where(invalid, np.float32(cfg.max_depth_m), z_apparent)
+    emax = cv2.dilate(za, np.ones((3, 3), np.uint8))
+    emin = cv2.erode(za, np.ones((3, 3), np.uint8))
+    far_side = (za - emin) > cfg.edge_jump_m
+    near_side = ((emax - za) > cfg.edge_jump_m) & ~far_side
     r = rng.uniform(size=(H, W))
-    invalid |= edge & (r < cfg.edge_dropout)
-    fly = edge & (r >= cfg.edge_dropout) & (r < cfg.edge_dropout + cfg.edge_flying)
+    p_drop = np.where(far_side, cfg.edge_dropout, cfg.edge_dropout * cfg.edge_near_side)
+    p_fly = np.where(far_side, cfg.edge_flying, cfg.edge_flying * cfg.edge_near_side)
+    edge = far_side | near_side
+    invalid |= edge & (r < p_drop)
+    fly = edge & (r >= p_drop) & (r < p_drop + p_fly) & ~invalid
     t = rng.uniform(size=(H, W)).astype(np.float32)
-    z = np.where(fly, emin + t * (emax - emin), z)
+    # a flying pixel lies between this surface and the far one behind it (never nearer than both)
+    z = np.where(fly, za + t * (np.maximum(emax, za) - za) * np.where(far_side, 0.0, 1.0)
+                 + t * (emin - za) * np.where(far_side, 1.0, 0.0), z)
 
     # 5) stereo shadow: pixel u hidden from the right imager by a nearer pixel u + j
     if cfg.stereo_shadow:
@@ -362,8 +373,13 @@ def composite_rgb(rgb: np.ndarray, depth_ideal: np.ndarray, seg: np.ndarray, mat
             crop[m] = col[m]
         img[y0:y1, x0:x1] = crop
     # camera: vignetting, global gain, pixel noise
+    img *= _vignette(H, W)[..., None] * np.float32(rng.uniform(0.9, 1.1) * 255.0)
+    img += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(cfg.rgb_noise_sigma)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=4)
+def _vignette(H: int, W: int) -> np.ndarray:
     vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
     r2 = ((uu - W / 2) / W) ** 2 + ((vv - H / 2) / H) ** 2
-    img *= (1.0 - 0.25 * r2)[..., None] * rng.uniform(0.9, 1.1)
-    img = img * 255.0 + rng.normal(0, cfg.rgb_noise_sigma, img.shape).astype(np.float32)
-    return np.clip(img, 0, 255).astype(np.uint8)
+    return (1.0 - 0.25 * r2).astype(np.float32)
