@@ -22,6 +22,7 @@ import time
 import uuid
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
+from typing import Literal
 
 from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
@@ -30,7 +31,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 
 import fsg
-from fsg.schemas import ErrorResponse, GraspResponse
+from fsg.schemas import CameraInfo, ErrorResponse, GraspResponse
 
 from .errors import ApiError
 from .logs import request_id_var, setup_logging
@@ -42,6 +43,7 @@ from .settings import Settings
 from .upload import check_content_length, check_content_type, read_parts
 
 log = logging.getLogger("fsg_inference")
+ModelName = Literal["fsg", "ggcnn2-rgbd", "ggcnn2-depth"]
 _ID = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
 OPEN_PATHS = {"/healthz", "/readyz", "/metrics", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc"}
 KNOWN_ROUTES = {"/grasp", "/v1/grasp", "/healthz", "/readyz", "/metrics", "/v1/models", "/openapi.json", "/docs"}
@@ -165,6 +167,12 @@ _GRASP_RESPONSES = {
     422: {**_ERR, "description": "invalid field (named in error.field)"},
     503: {**_ERR, "description": "not ready or queue full (Retry-After)"},
 }
+def _camera_schema() -> dict:
+    sch = CameraInfo.model_json_schema()
+    sch["properties"]["schema_version"] = {"const": fsg.SCHEMA_VERSION, "default": fsg.SCHEMA_VERSION}
+    return sch
+
+
 _GRASP_BODY = {
     "requestBody": {
         "required": True,
@@ -176,12 +184,15 @@ _GRASP_BODY = {
                     "depth": {"type": "string", "format": "binary",
                               "description": "16-bit PNG (units x camera.depth_scale m) or .npy float32 metres; "
                                              "0 / NaN invalid; same size as rgb"},
-                    "camera": {"type": "string",
+                    "camera": {**_camera_schema(),
                                "description": 'JSON: {"fx", "fy", "cx", "cy", "depth_scale", '
                                               '"T_world_camera" (4x4 row-major, optional), '
                                               '"table_plane" ([a, b, c, d] camera frame, optional)}'},
                 },
             },
+            "encoding": {"camera": {"contentType": "application/json"},
+                         "rgb": {"contentType": "image/png, image/jpeg"},
+                         "depth": {"contentType": "image/png, application/octet-stream"}},
         }},
     }
 }
@@ -232,8 +243,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def grasp(
         request: Request,
         top_k: int = Query(5, ge=1, le=50, description="number of ranked grasps (1..50)"),
-        model: str = Query(settings.default_model, max_length=64,
-                           description="model name: fsg, ggcnn2-rgbd or ggcnn2-depth (see /v1/models)"),
+        model: ModelName = Query(settings.default_model,
+                                 description="model: fsg, ggcnn2-rgbd or ggcnn2-depth (served ones: /v1/models)"),
         roi: str | None = Query(None, max_length=40,
                                 description="'x0,y0': top-left of the 300x300 crop in the image; default centred"),
         overlay: bool = Query(False, description="return a PNG (base64) of the RGB with the grasps drawn"),

@@ -27,4 +27,5 @@ def bad_input(message: str, field: str | None, code: str = "invalid_input") -> A
 
 class BodyTooLarge(ApiError):
     def __init__(self, limit: int):
-        super().__init__(413, "payload_too_large", f"request body exceeds the limit of {limit} bytes", "body")
+        super().__init__(413, "payload_too_large", f"body: request body exceeds the limit of {limit} bytes", "body",
+                         {"Connection": "close"})  # the rest of the upload is not read

@@ -48,11 +48,12 @@ def check_content_length(value: str | None, limit: int) -> None:
         raise BodyTooLarge(limit)
 
 
-async def read_parts(stream: AsyncIterator[bytes], boundary: bytes, limit: int,
-                     max_parts: int = 8) -> dict[str, Part]:
-    """Parse the body into {name: Part}; duplicate names -> 422, too many parts -> 400."""
+async def read_parts(stream: AsyncIterator[bytes], boundary: bytes, limit: int, max_parts: int = 8,
+                     wanted: tuple[str, ...] = ("rgb", "depth", "camera")) -> dict[str, Part]:
+    """Parse the body into {name: Part} for the `wanted` names (other parts are skipped);
+    a wanted name twice -> 422, more than `max_parts` parts -> 400."""
     parts: dict[str, Part] = {}
-    state = {"hname": b"", "hval": b"", "headers": {}, "cur": None}
+    state = {"hname": b"", "hval": b"", "headers": {}, "cur": None, "count": 0}
     errors: list[ApiError] = []
 
     def on_part_begin():
@@ -81,12 +82,17 @@ async def read_parts(stream: AsyncIterator[bytes], boundary: bytes, limit: int,
         ct = state["headers"].get(b"content-type")
         part = Part(name, fname.decode("utf-8", "replace") if fname is not None else None,
                     ct.decode("latin-1") if ct else None)
+        state["count"] += 1
+        if state["count"] > max_parts:
+            errors.append(ApiError(400, "too_many_parts", f"body: more than {max_parts} multipart parts", "body"))
+        state["cur"] = None
+        if name not in wanted:
+            return
         if name in parts:
             errors.append(ApiError(422, "duplicate_part", f"{name}: part sent more than once", name))
-        if len(parts) >= max_parts:
-            errors.append(ApiError(400, "too_many_parts", f"more than {max_parts} multipart parts", "body"))
-        parts.setdefault(name, part)
-        state["cur"] = part if parts[name] is part else None
+            return
+        parts[name] = part
+        state["cur"] = part
 
     def on_part_data(data, start, end):
         cur = state["cur"]

@@ -107,7 +107,17 @@ def test_top_k_out_of_range(client, scene, top_k):
 
 def test_unknown_model(client, scene):
     err(post(client, scene["rgb_png"], scene["depth_png"], scene["camera"], {"model": "resnet"}), 422, "model",
-        "not served", "fsg")
+        "fsg", "ggcnn2-depth")
+
+
+def test_known_model_not_loaded(make_server, scene):
+    import httpx
+
+    srv = make_server(models=["ggcnn2-depth"])
+    r = httpx.post(srv.url + "/grasp", files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]),
+                   params={"model": "fsg"}, timeout=30)
+    err(r, 422, "model", "not served", "available: ggcnn2-depth")
+    srv.stop()
 
 
 @pytest.mark.parametrize("roi,words", [("400,0", ["outside", "640x480"]), ("0,181", ["outside"]),
@@ -173,7 +183,7 @@ def _raw(url: str, head: bytes, body: bytes, timeout: float = 10.0) -> bytes:
             if not chunk:
                 break
             data += chunk
-        while True:  # read the (small) JSON body too
+        while not data.rstrip().endswith(b"}"):  # read the (small) JSON body too
             try:
                 chunk = s.recv(65536)
             except (TimeoutError, ConnectionResetError):
@@ -181,8 +191,6 @@ def _raw(url: str, head: bytes, body: bytes, timeout: float = 10.0) -> bytes:
             if not chunk:
                 break
             data += chunk
-            if data.rstrip().endswith(b"}"):
-                break
         return data
 
 
