@@ -27,9 +27,10 @@ JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
 # Per-joint limits of a real UR5 (CB3 / e-Series): speed rad/s and torque N m.
 JOINT_MAX_SPEED = (3.15, 3.15, 3.15, 3.2, 3.2, 3.2)
 JOINT_MAX_TORQUE = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
-# A folded pose with the arm behind its base, outside the overhead camera's view of the
-# workspace (the camera at (0, 0, 1) looks down; the base at x = -0.5 is at the image border).
-CAMERA_CLEAR_Q = (np.pi, -2.2, 2.3, -1.67, -1.5708, 0.0)
+# Home: the arm raised behind its base, outside the overhead camera's view (the camera at
+# (0, 0, 1) looks down; only the base at x = -0.5 shows, at the image border, outside the
+# network's 300 x 300 crop).
+CAMERA_CLEAR_Q = (3.1, -1.2, 0.3, -0.7, -1.5708, 0.0)
 TOOL_LINK = "tool0"
 
 

@@ -1,0 +1,130 @@
+"""Executor settings (pydantic-settings): environment variables `FSG_EXECUTOR_<FIELD>` (nested with
+`__`, e.g. `FSG_EXECUTOR_ZENOH__CONNECT='["tcp/10.0.0.2:7447"]'`), overridden by CLI flags.
+
+Units: metres, radians, seconds, world frame (DESIGN.md: z up, table top z = 0).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from fsg.primitives import HandConstants
+
+from .sequence import MotionConfig
+
+
+class ZenohSettings(BaseModel):
+    """One Zenoh session: a peer listening on loopback (no router needed), or a client of a
+    router (`mode="client"`, `connect=[router endpoint]`). Multicast scouting off by default."""
+
+    mode: Literal["peer", "client"] = "peer"
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(default_factory=list)
+    multicast_scouting: bool = False
+
+    def to_zenoh_config(self):
+        import zenoh
+        c = zenoh.Config()
+        c.insert_json5("mode", json.dumps(self.mode))
+        c.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        if self.mode == "peer":
+            c.insert_json5("listen/endpoints", json.dumps(self.listen))
+        c.insert_json5("connect/endpoints", json.dumps(self.connect))
+        return c
+
+
+class HandSettings(BaseModel):
+    """The hand's primitive constants (fsg.primitives.HandConstants) and its opening range (m)."""
+
+    z1: float = -0.004
+    h_c: float = 0.015
+    grip_depth: float = 0.025
+    agree_tol: float = 0.015
+    min_width: float = 0.003
+    max_width: float = 0.09  # the soft gripper opens 0.11 m: 0.09 plus its 0.02 approach margin
+    pressure: float = Field(1.0, gt=0, le=1)
+
+    def constants(self) -> HandConstants:
+        return HandConstants(z1=self.z1, h_c=self.h_c, grip_depth=self.grip_depth, agree_tol=self.agree_tol)
+
+
+class WorkspaceSettings(BaseModel):
+    """Box (world frame, m) a plan's grasp centre must lie in; the default is the drop area
+    |x|, |y| <= 0.15 plus a margin."""
+
+    x_min: float = -0.18
+    x_max: float = 0.18
+    y_min: float = -0.18
+    y_max: float = 0.18
+    z_min: float = -0.03
+    z_max: float = 0.30
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for a in ("x", "y", "z"):
+            if getattr(self, f"{a}_min") >= getattr(self, f"{a}_max"):
+                raise ValueError(f"workspace {a}_min must be < {a}_max")
+        return self
+
+
+class MotionSettings(BaseModel):
+    safe_z: float = 0.25
+    move_speed: float = Field(0.25, gt=0, le=1.0)
+    approach_speed: float = Field(0.06, gt=0, le=0.5)
+    lift_speed: float = Field(0.15, gt=0, le=1.0)
+    hold_s: float = Field(2.0, ge=0)
+    lift_min_height: float = 0.10
+    basket_x: float = 0.0
+    basket_y: float = 0.40
+
+    def motion(self, pressure: float) -> MotionConfig:
+        return MotionConfig(safe_z=self.safe_z, move_speed=self.move_speed, approach_speed=self.approach_speed,
+                            lift_speed=self.lift_speed, hold_s=self.hold_s, lift_min_height=self.lift_min_height,
+                            basket_xy=(self.basket_x, self.basket_y), pressure=pressure)
+
+
+class SimSettings(BaseModel):
+    """Simulation adapter: world seed, sensor model, served camera id, objects to spawn at start
+    (`scene`: comma-separated object families of the `split`, or "" for an empty table)."""
+
+    seed: int = 0
+    sensor: Literal["fuzzy", "ideal"] = "fuzzy"
+    camera_id: str = "sim0"
+    scene: str = ""
+    split: Literal["train", "test"] = "test"
+    realtime: bool = False
+
+
+class URSettings(BaseModel):
+    """UR RTDE adapter: robot (or URSim) host, base pose in the world, gripper driver."""
+
+    host: str = "127.0.0.1"
+    base_x: float = -0.50
+    base_y: float = 0.0
+    base_z: float = 0.0
+    base_yaw: float = 0.0
+    tcp_offset_z: float = 0.126  # flange to fingertips of the soft hand, m (set on the robot as TCP)
+    acceleration: float = 0.5
+    gripper: str = "none"  # "none" (no hand attached) or "module:Class" of a GripperDriver
+
+
+class ExecutorConfig(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="FSG_EXECUTOR_", env_nested_delimiter="__", extra="ignore")
+
+    cell: str = "cell1"
+    executor_id: str = "exec1"
+    adapter: Literal["sim", "ur-rtde"] = "sim"
+    queue_capacity: int = Field(4, ge=1, le=1000)
+    journal_path: Path = Path("executor-journal.sqlite")
+    stale_plan_s: float = 0.0  # > 0: reject plans older than this (created_at), 0 = off
+    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
+    hand: HandSettings = Field(default_factory=HandSettings)
+    workspace: WorkspaceSettings = Field(default_factory=WorkspaceSettings)
+    motion: MotionSettings = Field(default_factory=MotionSettings)
+    sim: SimSettings = Field(default_factory=SimSettings)
+    ur: URSettings = Field(default_factory=URSettings)
