@@ -177,12 +177,20 @@ def object_grasps(body_id: int, seg: np.ndarray, height: np.ndarray, depth: np.n
     return GraspLabels(
         rects=np.asarray(out["rects"], np.float32)[idx],
         centres=np.asarray(out["centres"], np.float32)[idx],
-        angles=np.asarray(out["angles"], np.float32)[idx],
+        angles=_angles_f32(np.asarray(out["angles"]))[idx],
         widths_px=np.asarray(out["widths"], np.float32)[idx],
         jaw_px=np.full(len(idx), jaw, np.float32),
         heights_m=np.asarray(out["heights"], np.float32)[idx],
         body_ids=np.full(len(idx), body_id, np.int32),
     )
+
+
+_HALF_PI_F32 = np.nextafter(np.float32(math.pi / 2), np.float32(0))  # largest float32 <= pi/2
+
+
+def _angles_f32(a: np.ndarray) -> np.ndarray:
+    """float32 angles that stay in (-pi/2, pi/2] (float32(pi/2) itself is slightly above pi/2)."""
+    return np.minimum(a.astype(np.float32), _HALF_PI_F32)
 
 
 def concat_labels(parts: list[GraspLabels]) -> GraspLabels:

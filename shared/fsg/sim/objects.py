@@ -403,9 +403,22 @@ def _mesh_spec(split, family, seed, path, rng, material, rgba, target_range=(0.0
     return _spec(split, family, seed, material, parts, dims, _mass(vol, 500), rgba, friction=0.8, upright_prob=0.5)
 
 
+def _blob_path(i: int) -> str:
+    return os.path.join(_pybullet_data_path(), "random_urdfs", f"{i:03d}", f"{i:03d}.obj")
+
+
+def _mesh_ok(path: str) -> bool:
+    """A mesh with finite vertices and a non-degenerate extent (some random_urdfs hold NaNs)."""
+    if not os.path.exists(path):
+        return False
+    lo, hi = _obj_extent(path)
+    return bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi - lo > 1e-6))
+
+
 def _blob(split, seed, rng):
-    root = _pybullet_data_path()
-    path = os.path.join(root, "random_urdfs", f"{seed:03d}", f"{seed:03d}.obj")
+    path = _blob_path(seed)
+    if not _mesh_ok(path):
+        raise ValueError(f"random_urdfs mesh {seed:03d} is degenerate")
     return _mesh_spec(split, "blob", seed, path, rng, "plastic", _vivid(rng))
 
 
@@ -451,7 +464,8 @@ def _library(split: str) -> tuple[ObjectSpec, ...]:
             specs += [make_object(fam, s, "train") for s in range(TRAIN_PER_FAMILY)]
         if have_meshes:
             rng = np.random.default_rng(20240601)
-            for mid in sorted(rng.choice(900, TRAIN_BLOBS, replace=False).tolist()):
+            ok = [i for i in range(900) if _mesh_ok(_blob_path(i))]
+            for mid in sorted(rng.choice(ok, TRAIN_BLOBS, replace=False).tolist()):
                 specs.append(make_object("blob", int(mid), "train"))
             specs += [make_object("duck", s, "train") for s in range(4)]
             specs += [make_object("mug", s, "train") for s in range(4)]
@@ -460,7 +474,8 @@ def _library(split: str) -> tuple[ObjectSpec, ...]:
         for fam, n in TEST_COMPOSITION:
             for _ in range(n):
                 if fam == "blob":
-                    seed = 900 + k if have_meshes else None
+                    seed = next((i for i in range(900 + k, 1000) if _mesh_ok(_blob_path(i))), None) \
+                        if have_meshes else None
                     if seed is None:
                         specs.append(make_object("box", TEST_SEED_BASE + k, "test"))
                     else:

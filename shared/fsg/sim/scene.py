@@ -43,11 +43,17 @@ def default_camera(height: float = CAMERA_POS[2], intrinsics: CameraIntrinsics =
 
 
 def projection_matrix(k: CameraIntrinsics, near: float = NEAR, far: float = FAR) -> np.ndarray:
-    """OpenGL projection (row-major 4x4) equivalent to the pinhole intrinsics (pixel centres at ints)."""
+    """OpenGL projection (row-major 4x4) equivalent to the pinhole intrinsics (pixel centres at ints).
+
+    The principal-point terms are calibrated against TinyRenderer's rasteriser (it samples
+    columns at integer x and flips rows with a one-pixel offset): with them, the centroid of a
+    rendered patch matches `PinholeCamera.world_to_pixel` to < 0.05 px on average
+    (tests/sim/test_camera.py).
+    """
     W, H = float(k.width), float(k.height)
     return np.array([
-        [2 * k.fx / W, 0.0, 1.0 - (2 * k.cx + 1) / W, 0.0],
-        [0.0, 2 * k.fy / H, (2 * k.cy + 1) / H - 1.0, 0.0],
+        [2 * k.fx / W, 0.0, 1.0 - 2 * k.cx / W, 0.0],
+        [0.0, 2 * k.fy / H, (2 * k.cy + 2) / H - 1.0, 0.0],
         [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
         [0.0, 0.0, -1.0, 0.0],
     ])

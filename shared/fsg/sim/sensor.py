@@ -55,11 +55,11 @@ class SensorConfig:
     edge_jump_m: float = 0.008  # a neighbour differing by more than this marks a depth edge
     edge_dropout: float = 0.35  # probability an edge pixel is invalid
     edge_flying: float = 0.25  # probability an edge pixel mixes fore- and background depth
-    edge_near_side: float = 0.25  # relative rate of both effects on the near side of an edge
+    edge_near_side: float = 0.10  # relative rate of both effects on the near side of an edge
     stereo_shadow: bool = True  # invalidate pixels hidden from the second imager
     # low relief (flat objects)
     relief_window_px: int = 15
-    relief_delta_m: float = 0.012
+    relief_delta_m: float = 0.008
     # transparent materials
     transparent_hole: float = 0.35  # share of object pixels in blob holes
     transparent_surface: float = 0.05  # isolated pixels reporting the true surface

@@ -119,13 +119,18 @@ def dataset_stats(path, max_scenes: int | None = None) -> dict:
 
 
 def format_stats(st: dict) -> str:
-    cols = ("missing_fraction", "error_over_10mm_fraction", "missing_or_off_10mm", "within_5mm_fraction",
-            "median_abs_error_mm", "highest_point_hit_rate")
-    head = f"{'class':12s} {'objects':>7s} " + " ".join(f"{c[:14]:>14s}" for c in cols)
+    cols = (("missing", "missing_fraction"), ("off>10mm", "error_over_10mm_fraction"),
+            ("miss|off", "missing_or_off_10mm"), ("within5mm", "within_5mm_fraction"),
+            ("med_err_mm", "median_abs_error_mm"), ("hp_hit", "highest_point_hit_rate"))
+    head = f"{'class':12s} {'objects':>7s} " + " ".join(f"{c:>10s}" for c, _ in cols)
     lines = [f"{st['_meta']['scenes']} scenes, sensor={st['_meta']['sensor']}, split={st['_meta']['split']}", head]
     for c in CATEGORIES:
         r = st[c]
-        lines.append(f"{c:12s} {r['objects']:7d} " + " ".join(f"{r[k]:14.3f}" for k in cols))
+        lines.append(f"{c:12s} {r['objects']:7d} " + " ".join(f"{r[k]:10.3f}" for _, k in cols))
+    lines.append("missing = missing_fraction, off>10mm = error_over_10mm_fraction, miss|off = their sum, "
+                 "within5mm = within_5mm_fraction, med_err_mm = median_abs_error_mm (valid pixels), "
+                 "hp_hit = highest_point_hit_rate (depth-only highest point lies on the object)")
     if "height_over_sigma" in st.get("flat", {}):
-        lines.append(f"flat objects stand {st['flat']['height_over_sigma']:.2f} noise sigmas above the table")
+        lines.append(f"flat objects stand {st['flat']['height_over_sigma']:.2f} noise sigmas above the table "
+                     "(|median reported height| / sigma(z))")
     return "\n".join(lines)
