@@ -46,7 +46,7 @@ class HandSettings(BaseModel):
     grip_depth: float = 0.025
     agree_tol: float = 0.015
     min_width: float = 0.003
-    max_width: float = 0.09  # the soft gripper opens 0.11 m: 0.09 plus its 0.02 approach margin
+    max_width: float = 0.10  # the soft gripper opens 0.11 m (a plan width plus 0.02 m margin, clamped)
     pressure: float = Field(1.0, gt=0, le=1)
 
     def constants(self) -> HandConstants:

@@ -1,0 +1,139 @@
+"""Ground-truth hand check: how often the simulated soft hand succeeds on labelled grasps.
+
+For each object class (transparent, specular, flat, small, opaque) and trial: drop one object of
+that class (seeded), capture the overhead frame, take a random geometric label of that object
+(`fsg.sim.labels`, true geometry), convert it to the world with the true depth of the object's
+top (`label_to_world`), choose the primitive from the true height (h* = h_m = truth) and run the
+executor's job sequence through the sim adapter. Success is judged by the world exactly as for a
+job: lifted >= 10 cm, held 2 s, released into the basket. Failures of later benchmarks with
+these rates in mind can be blamed on perception, not on the hand.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CLASSES = ("transparent", "specular", "flat", "small", "opaque")
+
+
+@dataclass
+class ClassResult:
+    trials: int = 0
+    successes: int = 0
+    by_primitive: dict = field(default_factory=dict)  # primitive id -> [successes, trials]
+    failures: dict = field(default_factory=dict)  # reason -> count
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.trials if self.trials else float("nan")
+
+
+def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: str = "floating",
+                   seed: int = 0, progress: bool = True, hand=None, motion=None) -> dict[str, ClassResult]:
+    from fsg.primitives import HandConstants, select_primitive
+    from fsg.sim.labels import label_to_world, scene_grasps
+    from fsg.sim.objects import object_library, objects_by_category
+    from fsg.sim.scene import SimWorld
+
+    from .adapters.base import AdapterError
+    from .adapters.sim import SimAdapter
+    from .sequence import GraspFailed, GraspTarget, MotionConfig, retreat, run_grasp
+
+    hand = hand or HandConstants()
+    motion = motion or MotionConfig()
+    lib = object_library(split)
+    results: dict[str, ClassResult] = {}
+    total = trials * len(classes)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, desc="hand check", unit="grasp")
+    world = SimWorld(seed=seed, sensor="ideal")
+    adapter = SimAdapter(world, arm=arm)
+    adapter.connect()
+    adapter.home()
+    try:
+        for ci, cls in enumerate(classes):
+            pool = objects_by_category(lib, cls)
+            res = results.setdefault(cls, ClassResult())
+            rng = np.random.default_rng([seed, ci, 0xC4EC])
+            for _t in range(trials):
+                spec = pool[int(rng.integers(len(pool)))]
+                with adapter.lock:
+                    world.remove_all()
+                    (body,) = world.spawn([spec], rng)
+                    frame = world.capture(rng)
+                labels = scene_grasps(frame)
+                idx = np.flatnonzero(labels.body_ids == body)
+                res.trials += 1
+                if len(idx) == 0:
+                    res.failures["no label"] = res.failures.get("no label", 0) + 1
+                    if bar:
+                        bar.update(1)
+                    continue
+                i = int(idx[int(rng.integers(len(idx)))])
+                h = float(labels.heights_m[i])
+                wg = label_to_world(labels.grasp(i), h, frame.camera)
+                choice = select_primitive(h, h, hand)
+                width = min(max(wg.width, 0.003), 0.10)
+                ok, reason = False, ""
+                try:
+                    run_grasp(adapter, GraspTarget(wg.x, wg.y, wg.yaw, width), choice, motion, lambda *a, **k: None)
+                    ok = True
+                except GraspFailed as exc:
+                    reason = str(exc)
+                except AdapterError as exc:
+                    reason = f"robot: {exc}"
+                try:
+                    retreat(adapter, motion)
+                except AdapterError:
+                    adapter.disconnect()
+                    adapter = SimAdapter(world, arm=arm)
+                    adapter.connect()
+                prim = int(choice.primitive)
+                s, n = res.by_primitive.get(prim, (0, 0))
+                res.by_primitive[prim] = (s + ok, n + 1)
+                res.successes += ok
+                if not ok:
+                    res.failures[reason] = res.failures.get(reason, 0) + 1
+                if bar:
+                    bar.update(1)
+                    bar.set_postfix_str(f"{cls} {res.successes}/{res.trials}")
+    finally:
+        if bar:
+            bar.close()
+        world.close()
+    return results
+
+
+def format_table(results: dict[str, ClassResult], trials: int, arm: str, split: str, wall_s: float) -> str:
+    lines = [f"Soft-gripper success on ground-truth labels ({arm} hand, split {split}, {trials} trials per "
+             f"class; lifted >= 10 cm, held 2 s, placed in the basket; {wall_s:.0f} s wall)", "",
+             "| class | success | rate | primitive 1 | primitive 2 | main failure |",
+             "|---|---|---|---|---|---|"]
+    for cls, r in results.items():
+        p1 = r.by_primitive.get(1, (0, 0))
+        p2 = r.by_primitive.get(2, (0, 0))
+        main = max(r.failures.items(), key=lambda kv: kv[1])[0] if r.failures else "-"
+        rate = "n/a" if math.isnan(r.rate) else f"{100 * r.rate:.0f}%"
+        lines.append(f"| {cls} | {r.successes}/{r.trials} | {rate} | {p1[0]}/{p1[1]} | {p2[0]}/{p2[1]} | {main} |")
+    all_s = sum(r.successes for r in results.values())
+    all_n = sum(r.trials for r in results.values())
+    lines.append(f"| all | {all_s}/{all_n} | {100 * all_s / max(1, all_n):.0f}% | | | |")
+    return "\n".join(lines)
+
+
+def main_hand_check(args) -> int:
+    t0 = time.time()
+    classes = tuple(args.classes.split(",")) if args.classes else CLASSES
+    res = run_hand_check(args.trials, classes, args.split, args.arm, args.seed)
+    table = format_table(res, args.trials, args.arm, args.split, time.time() - t0)
+    print(table)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(table + "\n")
+    return 0
