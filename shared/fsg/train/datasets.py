@@ -190,6 +190,8 @@ def iter_jacquard(data_dir: str | Path, limit: int | None = None, size: int = CR
 
 def detect_format(data_dir: str | Path) -> str:
     d = str(data_dir)
+    if os.path.exists(os.path.join(d, "manifest.json")):
+        return "synthetic"
     if glob.glob(os.path.join(d, "**", "pcd*cpos.txt"), recursive=True):
         return "cornell"
     if glob.glob(os.path.join(d, "**", "*_grasps.txt"), recursive=True):
@@ -212,7 +214,15 @@ def load_samples(data_dir: str | Path, fmt: str = "auto", limit: int | None = No
     from tqdm import tqdm
 
     it = iter_dataset(data_dir, fmt, limit)
-    return list(tqdm(it, desc=f"load {data_dir}", unit="scene", disable=not progress, total=limit))
+    total = limit
+    if total is None and detect_format(data_dir) == "synthetic" and fmt in ("auto", "synthetic"):
+        try:
+            from fsg.sim.dataset import load_dataset
+
+            total = len(load_dataset(data_dir))
+        except Exception:  # noqa: BLE001 - only the progress bar total
+            total = None
+    return list(tqdm(it, desc=f"load {data_dir}", unit="scene", disable=not progress, total=total))
 
 
 # ----------------------------------------------------------------------------- cache

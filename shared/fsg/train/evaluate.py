@@ -135,6 +135,7 @@ def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dic
     spec = card["input"]
     uses_rgb = any(c in ("r", "g", "b") for c in spec["channels"])
     results, times = [], []
+    samples = [s for s in samples if s.rects]  # scenes without any ground-truth grasp are not scored
     for s in tqdm(samples, desc=f"eval {Path(model_path).name}", unit="scene", disable=not progress):
         x = normalise_input(s.rgb if uses_rgb else None, s.depth, spec)[None]
         t = time.perf_counter()

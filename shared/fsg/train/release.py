@@ -48,7 +48,7 @@ def _dataset_meta(d) -> dict:
 
 
 def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs", epochs=30,
-            max_minutes=None, seed=0, train_crop=192, threads=2, patience=6, lr=1e-3,
+            max_minutes=None, seed=0, train_crop=160, threads=2, patience=6, lr=3e-3,
             train_cache=None, test_cache=None, command: str | None = None) -> dict:
     import torch
 
@@ -63,11 +63,13 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
     run = Path(runs_dir) / name
     train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
-    test_samples = load_samples_cached(test_dir, "auto", None, test_cache)
     cfg = TrainConfig(model=name, epochs=epochs, seed=seed, train_crop=train_crop, threads=threads,
                       patience=patience, lr=lr, max_minutes=max_minutes)
     t0 = time.time()
     summary = train(train_samples, cfg, run)
+    n_train_scenes = len(train_samples)
+    del train_samples
+    test_samples = load_samples_cached(test_dir, "auto", None, test_cache)  # after training: may arrive late
     model = load_checkpoint(run / "best.pt")
     onnx_path = Path(models_dir) / f"{name}.onnx"
     export_onnx(model, onnx_path)
@@ -78,7 +80,7 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     par_r, par_x = check_parity(model, onnx_path, rnd), check_parity(model, onnx_path, real)
     card = base_card(name)
     card["training"] = {
-        "data": data_info(train_dir, test_dir, len(train_samples), len(test_samples)),
+        "data": data_info(train_dir, test_dir, n_train_scenes, len(test_samples)),
         "hyperparameters": {k: v for k, v in summary["config"].items() if k != "model"},
         "loss": "sum of per-map MSE (height only where labelled)",
         "optimizer": "Adam", "autocast": "bf16 (CPU)" if cfg.bf16 else "fp32",
@@ -116,10 +118,10 @@ def register(subparsers) -> None:
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--max-minutes", type=float, default=None)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--train-crop", type=int, default=192)
+    p.add_argument("--train-crop", type=int, default=160)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--patience", type=int, default=6)
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--train-cache", default=None)
     p.add_argument("--test-cache", default=None)
     p.set_defaults(func=_release)

@@ -4,7 +4,7 @@ Samples (fsg.train.datasets.GraspSample, pre-processed crops held in memory) are
 online (fsg.train.augment), labels painted from the transformed rectangles (fsg.train.labels)
 and normalised with the service's fsg.preprocess.normalise_input using the model card's input
 spec. To save CPU time, training steps see a random `train_crop` x `train_crop` window (default
-192 px, around the grasps) of the normalised 300 x 300 input; the network is fully
+160 px, around a random grasp) of the normalised 300 x 300 input; the network is fully
 convolutional, normalisation is computed over the whole 300 x 300 crop exactly as at inference,
 and validation runs on the full 300 x 300 input. Deterministic for a seed (single process).
 Checkpoints: OUT/best.pt (lowest validation loss), OUT/last.pt; OUT/history.json per epoch.
@@ -48,11 +48,11 @@ class TrainConfig:
     model: str = "fsg"
     epochs: int = 30
     batch_size: int = 32
-    lr: float = 1e-3
+    lr: float = 3e-3
     seed: int = 0
     val_fraction: float = 0.1
     patience: int = 6
-    train_crop: int = 192
+    train_crop: int = 160
     threads: int = 2
     bf16: bool = True
     augment: bool = True
@@ -76,8 +76,9 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     hw = 1.0 if (s.heights_m is not None or s.height_map_m is not None) else 0.0
     if crop is not None and crop < depth.shape[0]:
         H, W = depth.shape
-        if rects:
-            c = np.mean([r.center for r in rects], axis=0)
+        if rects:  # centre on one grasp (a random one when augmenting), then jitter
+            j = int(rng.integers(len(rects))) if rng is not None else 0
+            c = np.asarray(rects[j].center)
         else:
             c = np.array([W / 2, H / 2])
         c = c + (rng.uniform(-crop / 4, crop / 4, 2) if rng is not None else 0)

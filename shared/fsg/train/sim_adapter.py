@@ -1,0 +1,42 @@
+"""fsg.sim.dataset scenes -> GraspSample (centred 300 x 300 crop at x0 = 170, y0 = 90).
+
+Uses the scene's fuzzy sensor depth (what the camera reports) through the service's
+pre-processing; rectangles come in full-image pixels and are shifted into the crop; heights are
+the true object height at each grasp (`grasp_heights`, metres above the table); categories are
+those of the grasped object (`objects[grasp_object]["categories"]`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from fsg.geometry import GraspRectangle
+
+from .datasets import SIM_ROI, GraspSample, sample_from_frame
+
+
+def scene_to_sample(scene: dict) -> GraspSample:
+    rects = [GraspRectangle(np.asarray(p, np.float64)) for p in scene["rects"]]
+    objs = scene["objects"]
+    by_index = {int(o["index"]): o for o in objs}
+    gobj = [int(i) for i in np.asarray(scene["grasp_object"]).ravel()]
+    cats = [tuple(by_index[i]["categories"]) if i in by_index else () for i in gobj]
+    sample = sample_from_frame(scene["rgb"], scene["depth"], rects, SIM_ROI,
+                               heights_m=[float(h) for h in np.asarray(scene["grasp_heights"]).ravel()],
+                               categories=cats, object_ids=gobj,
+                               scene_id=f"{scene.get('split', '')}{int(scene['scene_index'])}")
+    if not rects:  # keep the scene's object classes for per-class reporting
+        sample.categories = [tuple(o["categories"]) for o in objs]
+    return sample
+
+
+def iter_samples(data_dir: str | Path, limit: int | None = None) -> Iterator[GraspSample]:
+    from fsg.sim.dataset import load_dataset
+
+    ds = load_dataset(data_dir)
+    n = len(ds) if limit is None else min(limit, len(ds))
+    for i in range(n):
+        yield scene_to_sample(ds[i])
