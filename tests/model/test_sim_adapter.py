@@ -19,6 +19,6 @@ def test_scene_to_sample_crops_and_carries_labels():
     s = scene_to_sample(scene)
     assert s.rgb.shape == (300, 300, 3) and s.depth.shape == (300, 300) and np.all(s.depth > 0)
     assert s.rects[0].center == (150.0, 150.0)
-    assert s.heights_m == [0.05] and s.categories == [("transparent", "small")]
+    assert np.allclose(s.heights_m, [0.05]) and s.categories == [("transparent", "small")]
     assert s.scene_id == "test7"
     assert s.rgb[150, 150, 0] == 200 and abs(s.depth[150, 150] - 0.95) < 0.01
