@@ -49,7 +49,7 @@ def _dataset_meta(d) -> dict:
 
 def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs", epochs=30,
             max_minutes=None, seed=0, train_crop=160, threads=2, patience=6, lr=3e-3,
-            train_cache=None, test_cache=None, command: str | None = None) -> dict:
+            train_cache=None, test_cache=None, command: str | None = None, skip_train: bool = False) -> dict:
     import torch
 
     from fsg.model.export import check_parity, export_onnx, load_checkpoint, sha256_file
@@ -62,13 +62,20 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
 
     command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
     run = Path(runs_dir) / name
-    train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
     cfg = TrainConfig(model=name, epochs=epochs, seed=seed, train_crop=train_crop, threads=threads,
                       patience=patience, lr=lr, max_minutes=max_minutes)
     t0 = time.time()
-    summary = train(train_samples, cfg, run)
-    n_train_scenes = len(train_samples)
-    del train_samples
+    if skip_train and (run / "summary.json").exists():  # re-export / re-evaluate a finished run
+        summary = json.loads((run / "summary.json").read_text())
+        n_train_scenes = summary["n_train"] + summary["n_val"]
+        prev = Path(models_dir) / f"{name}.json"
+        if prev.exists() and "training" in json.loads(prev.read_text()):
+            command = json.loads(prev.read_text())["training"].get("command", command)
+    else:
+        train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
+        summary = train(train_samples, cfg, run)
+        n_train_scenes = len(train_samples)
+        del train_samples
     test_samples = load_samples_cached(test_dir, "auto", None, test_cache)  # after training: may arrive late
     model = load_checkpoint(run / "best.pt")
     onnx_path = Path(models_dir) / f"{name}.onnx"
@@ -104,7 +111,8 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
 
 def _release(args) -> int:
     release(args.model, args.train, args.test, args.models, args.runs, args.epochs, args.max_minutes,
-            args.seed, args.train_crop, args.threads, args.patience, args.lr, args.train_cache, args.test_cache)
+            args.seed, args.train_crop, args.threads, args.patience, args.lr, args.train_cache, args.test_cache,
+            skip_train=args.skip_train)
     return 0
 
 
@@ -124,4 +132,5 @@ def register(subparsers) -> None:
     p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--train-cache", default=None)
     p.add_argument("--test-cache", default=None)
+    p.add_argument("--skip-train", action="store_true", help="reuse RUNS/NAME (best.pt, summary.json) if present")
     p.set_defaults(func=_release)
