@@ -74,13 +74,21 @@ def _intrinsics(cam: CameraInfo, width: int, height: int) -> CameraIntrinsics:
         raise bad_input(f"camera: {exc}", "camera", "invalid_camera") from None
 
 
+PLANE_STRIDE = 4  # the table-plane fit runs on every 4th pixel of every 4th row (exact intrinsics scaling)
+
+
 def _plane(cam: CameraInfo, depth: np.ndarray, k: CameraIntrinsics) -> TablePlane:
+    """The camera's table plane, else a RANSAC fit (fsg.preprocess.ensure_plane) on the filtered depth
+    subsampled by PLANE_STRIDE: pixel (u, v) = (s u', s v') so fx' = fx / s, cx' = cx / s exactly."""
     if cam.table_plane is not None:
         try:
             return TablePlane.from_coefficients(cam.table_plane)
         except GeometryError as exc:
             raise bad_input(f"camera.table_plane: {exc}", "camera.table_plane", "invalid_camera") from None
-    return ensure_plane(depth, k, None)
+    s = PLANE_STRIDE
+    sub = depth[::s, ::s]
+    ks = CameraIntrinsics(k.fx / s, k.fy / s, k.cx / s, k.cy / s, sub.shape[1], sub.shape[0], k.depth_scale)
+    return ensure_plane(sub, ks, None, max_points=2000, iterations=60)
 
 
 def _num(x: float) -> float | None:

@@ -1,0 +1,271 @@
+"""`fsg bench serve`: latency of POST /grasp over loopback at concurrency 1, 2, 4, 8, next to the bare
+onnxruntime session time of the same model measured in the same run.
+
+The service runs in its own process (uvicorn on a free loopback port, like production), the
+client uses one keep-alive httpx connection per concurrent caller. Frame: a synthetic 640 x 480
+box-on-table scene (seeded), sent as PNG RGB + 16-bit PNG depth. Without models/<model>.onnx
+a random-weight model is exported (needs torch) and the result says so. Times in milliseconds.
+Target: p50 at concurrency 1 <= 1.2 x the bare session p50.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+TARGET_RATIO = 1.2
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def synthetic_frame(seed: int = 0, h: int = 480, w: int = 640):
+    """A box 50 mm high on a table 1.0 m below a D435-like camera; 1 % depth dropouts."""
+    rng = np.random.default_rng(seed)
+    depth = np.full((h, w), 1.0, np.float32) + rng.normal(0, 0.001, (h, w)).astype(np.float32)
+    bx, by = int(rng.integers(250, 330)), int(rng.integers(170, 250))
+    depth[by:by + 60, bx:bx + 60] = 0.95
+    depth[rng.random((h, w)) < 0.01] = 0
+    rgb = np.full((h, w, 3), (150, 140, 120), np.uint8)
+    rgb[by:by + 60, bx:bx + 60] = (200, 40, 40)
+    return rgb, depth
+
+
+def multipart_body(files: dict, boundary: str = "fsgbenchboundary7d3c") -> tuple[bytes, str]:
+    """The multipart/form-data body of `files` (built once, so the client adds no encoding time)."""
+    out = bytearray()
+    for name, (fname, data, ctype) in files.items():
+        data = data.encode() if isinstance(data, str) else data
+        out += (f"--{boundary}\r\nContent-Disposition: form-data; name=\"{name}\"; filename=\"{fname}\"\r\n"
+                f"Content-Type: {ctype}\r\n\r\n").encode()
+        out += data + b"\r\n"
+    out += f"--{boundary}--\r\n".encode()
+    return bytes(out), f"multipart/form-data; boundary={boundary}"
+
+
+def encode_request(rgb: np.ndarray, depth: np.ndarray) -> dict:
+    import cv2
+
+    rgb_png = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
+    depth_png = cv2.imencode(".png", np.round(depth * 1000).astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
+    cam = {"fx": 609.7, "fy": 608.6, "cx": 324.0, "cy": 227.5, "depth_scale": 0.001}
+    return {"rgb": ("rgb.png", rgb_png.tobytes(), "image/png"),
+            "depth": ("depth.png", depth_png.tobytes(), "image/png"),
+            "camera": ("camera.json", json.dumps(cam), "application/json")}
+
+
+def ensure_model(models_dir: Path, model: str, seed: int) -> tuple[Path, bool]:
+    """(models dir holding <model>.onnx + card, random weights?)."""
+    if (models_dir / f"{model}.onnx").exists() and (models_dir / f"{model}.json").exists():
+        return models_dir, False
+    from fsg.model.export import export_random_model, sha256_file
+    from fsg.train.cards import base_card, write_card
+
+    d = Path(tempfile.mkdtemp(prefix="fsg-bench-models-"))
+    export_random_model(model, d / f"{model}.onnx", seed=seed)
+    card = base_card(model, "random-bench")
+    card["onnx_sha256"] = sha256_file(d / f"{model}.onnx")
+    write_card(card, d / f"{model}.json")
+    return d, True
+
+
+def bare_session_ms(model_path: Path, card: dict, rgb, depth, threads: int, repeats: int) -> list[float]:
+    """Times (ms) of the bare onnxruntime session on this frame's real network input."""
+    from fsg.preprocess import preprocess_frame
+
+    from .models import make_session
+
+    sess = make_session(model_path, threads)
+    pre = preprocess_frame(rgb, depth, None, spec=card.get("input"))
+    x = np.ascontiguousarray(pre.net_input[None], np.float32)
+    names = [o.name for o in sess.get_outputs()]
+    for _ in range(3):
+        sess.run(names, {"input": x})
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        sess.run(names, {"input": x})
+        out.append((time.perf_counter() - t) * 1e3)
+    return out
+
+
+def _pct(a: list[float]) -> dict:
+    v = np.asarray(a, float)
+    return {"p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)),
+            "p99": float(np.percentile(v, 99)), "mean": float(v.mean()), "n": int(v.size)}
+
+
+def run_level(url: str, files: dict, params: dict, concurrency: int, requests: int) -> dict:
+    """`requests` POST /grasp split over `concurrency` callers; client-side latency (ms)."""
+    import httpx
+
+    body, ctype = multipart_body(files)
+    headers = {"content-type": ctype}
+    lat: list[float] = []
+    server_t: list[dict] = []
+    errors: dict[str, int] = {}
+    lock = threading.Lock()
+    per = [requests // concurrency + (1 if i < requests % concurrency else 0) for i in range(concurrency)]
+
+    def caller(n: int):
+        with httpx.Client(base_url=url, timeout=120) as c:
+            c.post("/grasp", content=body, headers=headers, params=params)  # connect + warm this connection
+            for _ in range(n):
+                t = time.perf_counter()
+                r = c.post("/grasp", content=body, headers=headers, params=params)
+                dt = (time.perf_counter() - t) * 1e3
+                with lock:
+                    if r.status_code == 200:
+                        lat.append(dt)
+                        server_t.append(r.json()["timings_ms"])
+                    else:
+                        errors[str(r.status_code)] = errors.get(str(r.status_code), 0) + 1
+
+    t0 = time.perf_counter()
+    ts = [threading.Thread(target=caller, args=(n,)) for n in per if n > 0]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    wall = time.perf_counter() - t0
+    stages = {k: float(np.median([s[k] for s in server_t])) for k in server_t[0]} if server_t else {}
+    return {"concurrency": concurrency, **(_pct(lat) if lat else {"n": 0}), "throughput_rps": len(lat) / wall,
+            "errors": errors, "server_stage_p50_ms": stages}
+
+
+class ServiceProcess:
+    """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
+
+    def __init__(self, models_dir: Path, model: str, threads: int, workers: int, queue: int):
+        self.port = _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model,
+               "FSG_INTRA_OP_THREADS": str(threads), "FSG_WORKERS": str(workers), "FSG_QUEUE_SIZE": str(queue),
+               "FSG_EXECUTE_ENABLED": "false", "FSG_LOG_LEVEL": "WARNING", "FSG_DEFAULT_MODEL": model}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "uvicorn", "--factory", "fsg_inference.app:create_app", "--host", "127.0.0.1",
+             "--port", str(self.port), "--log-level", "warning", "--no-access-log"], env=env)
+
+    def wait_ready(self, timeout: float = 120) -> None:
+        import httpx
+
+        t0 = time.time()
+        while time.time() - t0 < timeout:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"service exited with {self.proc.returncode}")
+            try:
+                if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        raise RuntimeError("service not ready")
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+
+
+def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 200, seed: int = 0,
+        concurrencies=(1, 2, 4, 8), threads: int = 0, workers: int = 1, url: str | None = None,
+        json_path: str | None = None, show: bool = True) -> dict:
+    from tqdm import tqdm
+
+    mdir, random_weights = ensure_model(Path(models_dir), model, seed)
+    card = json.loads((mdir / f"{model}.json").read_text())
+    rgb, depth = synthetic_frame(seed)
+    files = encode_request(rgb, depth)
+    params = {"model": model, "top_k": 5}
+    svc = None
+    if url is None:
+        svc = ServiceProcess(mdir, model, threads, workers, queue=max(concurrencies) * 2)
+        url = svc.url
+    try:
+        if svc:
+            svc.wait_ready()
+        bare = bare_session_ms(mdir / f"{model}.onnx", card, rgb, depth, threads, max(20, requests // 4))
+        levels = []
+        for c in tqdm(concurrencies, desc="concurrency", disable=not show):
+            levels.append(run_level(url, files, params, c, requests))
+        bare += bare_session_ms(mdir / f"{model}.onnx", card, rgb, depth, threads, max(20, requests // 4))
+    finally:
+        if svc:
+            svc.close()
+    bare_stats = _pct(bare)
+    c1 = next((lv for lv in levels if lv["concurrency"] == 1 and lv["n"]), None)
+    ratio = c1["p50"] / bare_stats["p50"] if c1 else None
+    result = {
+        "benchmark": "serve", "model": model, "random_weights": random_weights, "requests_per_level": requests,
+        "seed": seed, "intra_op_threads": threads, "server_workers": workers, "cpu_count": os.cpu_count(),
+        "frame": "640x480 synthetic box scene, PNG rgb + 16-bit PNG depth", "url": url,
+        "bare_session_ms": bare_stats, "levels": levels, "p50_c1_over_bare": ratio,
+        "target_ratio": TARGET_RATIO, "meets_target": bool(ratio is not None and ratio <= TARGET_RATIO),
+    }
+    if show:
+        print(format_table(result))
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(result, indent=1) + "\n")
+    return result
+
+
+def format_table(r: dict) -> str:
+    b = r["bare_session_ms"]
+    lines = [f"POST /grasp latency, model {r['model']}{' (random weights)' if r['random_weights'] else ''}, "
+             f"{r['requests_per_level']} requests per level, intra-op threads {r['intra_op_threads']}, "
+             f"server workers {r['server_workers']}, {r['cpu_count']} CPUs",
+             f"bare onnxruntime session: p50 {b['p50']:.1f} ms  p95 {b['p95']:.1f}  p99 {b['p99']:.1f}",
+             f"{'conc':>4} {'p50':>8} {'p95':>8} {'p99':>8} {'req/s':>7} {'x bare':>7}  errors  server p50 "
+             f"(decode/pre/inf/post)"]
+    for lv in r["levels"]:
+        if not lv["n"]:
+            lines.append(f"{lv['concurrency']:>4}  no successful request {lv['errors']}")
+            continue
+        s = lv["server_stage_p50_ms"]
+        lines.append(f"{lv['concurrency']:>4} {lv['p50']:8.1f} {lv['p95']:8.1f} {lv['p99']:8.1f} "
+                     f"{lv['throughput_rps']:7.1f} {lv['p50'] / b['p50']:7.2f}  {sum(lv['errors'].values()):6d}  "
+                     f"{s.get('decode', 0):.1f}/{s.get('preprocess', 0):.1f}/{s.get('inference', 0):.1f}/"
+                     f"{s.get('postprocess', 0):.1f}")
+    if r["p50_c1_over_bare"] is not None:
+        lines.append(f"p50 at concurrency 1 / bare session = {r['p50_c1_over_bare']:.2f} "
+                     f"(target <= {r['target_ratio']}: {'met' if r['meets_target'] else 'NOT met'})")
+    return "\n".join(lines)
+
+
+def main(json_path: str | None = None, seed: int = 0, requests: int = 200, models_dir: str = "models",
+         model: str = "fsg", threads: int = 0, workers: int = 1, url: str | None = None,
+         concurrencies=(1, 2, 4, 8)) -> int:
+    """Entry point of `fsg bench serve` (fsg.bench.cli); returns 0."""
+    run(models_dir, model, requests, seed, tuple(concurrencies), threads, workers, url, json_path)
+    return 0
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--requests", type=int, default=200)
+    ap.add_argument("--models", default="models")
+    ap.add_argument("--model", default="fsg")
+    ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--url", default=None, help="bench a running service instead of starting one")
+    ap.add_argument("--concurrency", type=int, nargs="*", default=[1, 2, 4, 8])
+    a = ap.parse_args()
+    sys.exit(main(a.json, a.seed, a.requests, a.models, a.model, a.threads, a.workers, a.url, a.concurrency))

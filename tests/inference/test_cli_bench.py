@@ -1,0 +1,58 @@
+"""`fsg serve` as a real process, and a small `fsg bench serve` run (figures and JSON)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import httpx
+from conftest import files_for, free_port
+
+
+def test_fsg_serve_process(models_dir, scene):
+    port = free_port()
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "fsg.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
+                             "--models", str(models_dir), "--model", "ggcnn2-depth", "--threads", "1",
+                             "--no-execute"], env=env)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        t0 = time.time()
+        while True:
+            assert proc.poll() is None, "fsg serve exited"
+            try:
+                if httpx.get(url + "/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.time() - t0 < 60
+            time.sleep(0.1)
+        assert [m["name"] for m in httpx.get(url + "/v1/models").json()["models"]] == ["ggcnn2-depth"]
+        r = httpx.post(url + "/grasp", params={"model": "ggcnn2-depth"}, timeout=30,
+                       files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]))
+        assert r.status_code == 200, r.text
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def test_bench_serve_small(models_dir, tmp_path):
+    from fsg_inference import bench
+
+    out = tmp_path / "serve.json"
+    res = bench.run(models_dir, "ggcnn2-depth", requests=6, seed=1, concurrencies=(1, 2), threads=1,
+                    json_path=str(out), show=False)
+    saved = json.loads(out.read_text())
+    assert saved["model"] == "ggcnn2-depth" and saved["random_weights"] is False
+    assert saved["bare_session_ms"]["p50"] > 0 and saved["bare_session_ms"]["n"] >= 40
+    assert [lv["concurrency"] for lv in saved["levels"]] == [1, 2]
+    for lv in saved["levels"]:
+        assert lv["n"] == 6 and not lv["errors"]
+        assert lv["p50"] <= lv["p95"] <= lv["p99"]
+        assert lv["p50"] >= lv["server_stage_p50_ms"]["inference"]
+    assert saved["p50_c1_over_bare"] == res["p50_c1_over_bare"] > 0
+    table = bench.format_table(res)
+    assert "bare onnxruntime session" in table and "p50 at concurrency 1" in table
