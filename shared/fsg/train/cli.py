@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 from pathlib import Path
 
 log = logging.getLogger(__name__)
@@ -20,6 +21,10 @@ def _train(args) -> int:
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
                       max_minutes=args.max_minutes)
     summary = train(samples, cfg, args.out)
+    import shlex
+
+    summary["command"] = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
+    (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps({k: v for k, v in summary.items() if k != "history"}, indent=1))
     return 0
 

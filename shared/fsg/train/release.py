@@ -68,9 +68,8 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     if skip_train and (run / "summary.json").exists():  # re-export / re-evaluate a finished run
         summary = json.loads((run / "summary.json").read_text())
         n_train_scenes = summary["n_train"] + summary["n_val"]
-        prev = Path(models_dir) / f"{name}.json"
-        if prev.exists() and "training" in json.loads(prev.read_text()):
-            command = json.loads(prev.read_text())["training"].get("command", command)
+        if summary.get("command"):
+            command = summary["command"] + " && " + command
     else:
         train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
         summary = train(train_samples, cfg, run)
