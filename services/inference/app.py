@@ -24,14 +24,13 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 from typing import Literal
 
+import fsg
 from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fsg.schemas import CameraInfo, ErrorResponse, GraspResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
-
-import fsg
-from fsg.schemas import CameraInfo, ErrorResponse, GraspResponse
 
 from .errors import ApiError
 from .logs import request_id_var, setup_logging

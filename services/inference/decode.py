@@ -17,9 +17,8 @@ import struct
 
 import cv2
 import numpy as np
-from pydantic import ValidationError
-
 from fsg.schemas import CameraInfo
+from pydantic import ValidationError
 
 from .errors import ApiError, bad_input
 

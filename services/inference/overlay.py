@@ -7,7 +7,6 @@ import math
 
 import cv2
 import numpy as np
-
 from fsg.preprocess import Roi
 
 

@@ -14,11 +14,10 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
 from fsg.preprocess import PreprocessError, Roi, TemporalFilter, centred_roi, ensure_plane, preprocess_frame
-from fsg.schemas import (CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id)
+from fsg.schemas import CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
 
 from . import decode as dec
 from .errors import ApiError, bad_input

@@ -35,7 +35,8 @@ def free_port() -> int:
 def write_card(models_dir: Path, name: str, version: str = "random-test") -> None:
     """The card of the release tooling (fsg.train.cards.base_card) for a test-time export."""
     from fsg.model.export import sha256_file
-    from fsg.train.cards import base_card, write_card as _write
+    from fsg.train.cards import base_card
+    from fsg.train.cards import write_card as _write
 
     card = base_card(name, version)
     card["onnx_sha256"] = sha256_file(models_dir / f"{name}.onnx")
@@ -62,7 +63,6 @@ class Server:
 
     def __init__(self, settings):
         import uvicorn
-
         from fsg_inference.app import create_app
 
         self.app = create_app(settings)
@@ -190,7 +190,6 @@ def scene():
 @contextlib.contextmanager
 def zenoh_peer(listen_port: int | None = None, connect_port: int | None = None):
     import zenoh
-
     from fsg_inference.publisher import zenoh_config
 
     conf = zenoh_config("peer", [f"tcp/127.0.0.1:{connect_port}"] if connect_port else None,

@@ -8,7 +8,6 @@ import time
 import httpx
 import pytest
 from conftest import D435, T_WORLD_CAMERA, files_for, free_port, zenoh_peer
-
 from fsg import keys
 from fsg.schemas import GraspPlan, loads
 

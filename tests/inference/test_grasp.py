@@ -118,7 +118,7 @@ def test_models_endpoint(client, models_dir):
     assert r.status_code == 200
     cards = {m["name"]: m for m in r.json()["models"]}
     assert set(cards) == {"fsg", "ggcnn2-rgbd", "ggcnn2-depth"}
-    for name, c in cards.items():
+    for _name, c in cards.items():
         assert c["warm"] is True and len(c["sha256"]) == 64
         assert c["input"]["channels"][0] == "depth"
 
