@@ -73,6 +73,12 @@ class SimCell:
 
             self.executor = InProcessExecutor(self.world, cell=cell)
 
+    def scene(self):
+        """Context for direct changes of the world (drops, captures) that must not race the worker."""
+        import contextlib
+
+        return self.executor.scene() if self.executor is not None else contextlib.nullcontext(self.world)
+
     def execute(self, plan, timeout_s: float = 120.0) -> dict:
         """Publish the plan on Zenoh and wait for its final status (a dict of the last event)."""
         if self.executor is None:

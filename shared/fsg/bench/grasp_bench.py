@@ -72,10 +72,10 @@ def grasp_on_object(frame, top: dict, body_id: int) -> bool:
 def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0) -> dict:
     """One trial on a `SimCell` (fsg.bench.cell): drop, capture, POST /grasp, plan, execute."""
     world = cell.world
-    world.remove_all()
-    rng = trial.rng()
-    (body,) = world.spawn([spec], rng)
-    frame = world.capture(np.random.default_rng([*trial.seed, 7]))
+    with cell.scene():
+        world.remove_all()
+        (body,) = world.spawn([spec], trial.rng())
+        frame = world.capture(np.random.default_rng([*trial.seed, 7]))
     rec = {"trial": trial.index, "object": spec.shape_id, "family": spec.family,
            "categories": sorted(spec.categories), "method": method.label}
     t0 = time.perf_counter()
@@ -93,7 +93,8 @@ def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0
         return {**rec, "success": False, "reason": "no world pose"}
     final = cell.execute(plan, timeout_s)
     rec["primitive"] = final.get("primitive")
-    success = final["state"] == "succeeded" and world.is_in_basket(body)
+    with cell.scene():
+        success = final["state"] == "succeeded" and world.is_in_basket(body)
     reason = "" if success else (final.get("reason") or final["state"])
     if not success and not rec["on_object"]:
         reason = f"perception: grasp off the object ({reason})"

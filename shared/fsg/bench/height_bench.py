@@ -40,9 +40,10 @@ def run(trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = N
     try:
         for t in tqdm(trials, desc="bench height", unit="trial"):
             spec = specs[t.object_index]
-            cell.world.remove_all()
-            (body,) = cell.world.spawn([spec], t.rng())
-            frame = cell.world.capture(np.random.default_rng([*t.seed, 7]))
+            with cell.scene():
+                cell.world.remove_all()
+                (body,) = cell.world.spawn([spec], t.rng())
+                frame = cell.world.capture(np.random.default_rng([*t.seed, 7]))
             ans = cell.grasp_client.grasp(frame.rgb, frame.depth, frame.camera, frame.table_plane,
                                           model=model, top_k=1)
             g = ans["grasps"][0]
