@@ -25,6 +25,7 @@ from contextlib import asynccontextmanager
 from typing import Literal
 
 import fsg
+import numpy as np
 from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
@@ -335,8 +336,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 def _work(state: ServiceState, req: GraspRequest, lm, rid: str, t_start: float):
     """Worker-thread part of a request: the pipeline, then the Zenoh publish of the plan."""
     s = state.settings
-    result = run_grasp(req, lm, request_id=rid, max_pixels=s.max_pixels, max_camera_bytes=s.max_camera_json_bytes,
-                       filters=state.filters, cell=s.cell, t_start=t_start)
+    try:
+        with np.errstate(all="ignore"):
+            result = run_grasp(req, lm, request_id=rid, max_pixels=s.max_pixels,
+                               max_camera_bytes=s.max_camera_json_bytes, filters=state.filters, cell=s.cell,
+                               t_start=t_start)
+    except ArithmeticError as exc:  # overflow / division by zero from extreme (but schema-valid) numbers
+        raise ApiError(422, "numeric_error", f"camera: values lead to a numeric error ({exc})", "camera") from None
     if result.plan is not None:
         try:
             state.publisher.publish(result.plan)

@@ -204,6 +204,9 @@ def parse_camera(data: bytes, max_bytes: int, field: str = "camera") -> CameraIn
         name = f"{field}.{loc}" if loc else field
         msg = err.get("msg", "invalid value")
         raise bad_input(f"{name}: {msg}", name, "invalid_camera") from None
+    except (ArithmeticError, TypeError) as exc:  # e.g. overflow of huge numbers inside a validator
+        raise bad_input(f"{field}: numerically unusable values ({type(exc).__name__})", field,
+                        "invalid_camera") from None
 
 
 def check_same_size(rgb: np.ndarray, depth: np.ndarray) -> None:

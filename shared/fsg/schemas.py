@@ -82,7 +82,7 @@ class CameraInfo(Message):
             return v
         if len(v) != 4:
             raise ValueError("table_plane must be [a, b, c, d]")
-        if math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) < 1e-9:
+        if math.hypot(v[0], v[1], v[2]) < 1e-9:  # hypot: no overflow for huge coefficients
             raise ValueError("table_plane normal (a, b, c) must be non-zero")
         return v
 

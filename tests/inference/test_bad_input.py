@@ -91,6 +91,15 @@ def test_camera_json(client, scene):
     err(post(client, scene["rgb_png"], scene["depth_png"], cam), 422, "camera.fy", "required")
 
 
+def test_extreme_numbers_are_4xx(client, scene):
+    """Found by the fuzz run: huge plane coefficients overflowed inside validation (was a 500)."""
+    cam = {**D435, "table_plane": [1e200, 1e200, 1e200, 1.0]}
+    r = post(client, scene["rgb_png"], scene["depth_png"], cam)
+    assert 400 <= r.status_code < 500, r.text
+    r = post(client, scene["rgb_png"], scene["depth_png"], {**D435, "fx": 1e-300, "fy": 1e300})
+    assert 400 <= r.status_code < 500 or r.status_code == 200, r.text
+
+
 def test_non_rigid_extrinsic(client, scene):
     T = [row[:] for row in T_WORLD_CAMERA]
     T[0][0] = 2.0  # scaled
