@@ -92,12 +92,14 @@ def test_camera_json(client, scene):
 
 
 def test_extreme_numbers_are_4xx(client, scene):
-    """Found by the fuzz run: huge plane coefficients overflowed inside validation (was a 500)."""
-    cam = {**D435, "table_plane": [1e200, 1e200, 1e200, 1.0]}
-    r = post(client, scene["rgb_png"], scene["depth_png"], cam)
-    assert 400 <= r.status_code < 500, r.text
-    r = post(client, scene["rgb_png"], scene["depth_png"], {**D435, "fx": 1e-300, "fy": 1e300})
-    assert 400 <= r.status_code < 500 or r.status_code == 200, r.text
+    """Found by the fuzz run: huge plane coefficients overflowed inside validation (was a 500); a
+    schema-valid extreme camera is answered (possibly with no world pose) or refused, never a 5xx."""
+    for cam in ({**D435, "table_plane": [1e200, 1e200, 1e200, 1.0]}, {**D435, "fx": 1e-300, "fy": 1e300},
+                {**D435, "table_plane": [1e-200, 0, 0, 1.0]}):
+        r = post(client, scene["rgb_png"], scene["depth_png"], cam)
+        assert r.status_code < 500, r.text
+        if r.status_code != 200:
+            assert r.json()["error"]["field"].startswith("camera")
 
 
 def test_non_rigid_extrinsic(client, scene):
