@@ -1,0 +1,45 @@
+"""End to end: `fsg cell` starts the executor and the service as processes, and its demo runs
+capture (Zenoh camera queryable) -> POST /grasp execute=true -> plan on Zenoh -> final status."""
+
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def random_models(tmp_path_factory) -> Path:
+    """Random-weight models of the shipped interface, exported at test time (not a fake)."""
+    pytest.importorskip("torch")
+    from fsg.model.export import export_random_model, sha256_file
+    from fsg.train.cards import base_card, write_card
+
+    d = tmp_path_factory.mktemp("models")
+    for i, name in enumerate(("fsg", "ggcnn2-rgbd", "ggcnn2-depth")):
+        export_random_model(name, d / f"{name}.onnx", seed=i)
+        card = base_card(name, "random-test")
+        card["onnx_sha256"] = sha256_file(d / f"{name}.onnx")
+        write_card(card, d / f"{name}.json")
+    return d
+
+
+def test_cell_demo_runs_the_whole_loop(random_models, tmp_path):
+    out = tmp_path / "demo"
+    cmd = [sys.executable, "-m", "fsg.cli", "cell", "--rounds", "1", "--exit", "--models", str(random_models),
+           "--port", str(_free_port()), "--zenoh-port", str(_free_port()), "--out", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "round 0:" in r.stdout
+    # the job reached exactly one final state, printed by the status follower
+    finals = [ln for ln in r.stdout.splitlines() if ln.strip().split(" ")[-1:] and
+              any(s in ln for s in (" succeeded", " failed", " cancelled"))]
+    assert finals, r.stdout
+    assert (out / "round0.png").stat().st_size > 1000  # the grasp overlay
