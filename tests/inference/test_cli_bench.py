@@ -17,7 +17,7 @@ def test_fsg_serve_process(models_dir, scene):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "fsg.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
                              "--models", str(models_dir), "--model", "ggcnn2-depth", "--threads", "1",
-                             "--no-execute"], env=env)
+                             "--no-execute"], env=env, stderr=subprocess.PIPE, text=True)
     url = f"http://127.0.0.1:{port}"
     try:
         t0 = time.time()
@@ -34,9 +34,14 @@ def test_fsg_serve_process(models_dir, scene):
         r = httpx.post(url + "/grasp", params={"model": "ggcnn2-depth"}, timeout=30,
                        files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]))
         assert r.status_code == 200, r.text
+        rid = r.json()["request_id"]
     finally:
         proc.terminate()
-        proc.wait(timeout=20)
+        _, err = proc.communicate(timeout=20)
+    # structured JSON logs on stderr, one object per line, with the request id
+    lines = [json.loads(ln) for ln in err.splitlines() if ln.startswith("{")]
+    access = [ln for ln in lines if ln.get("request_id") == rid and ln.get("path") == "/grasp"]
+    assert access and access[0]["status"] == 200 and access[0]["duration_ms"] > 0
 
 
 def test_bench_serve_small(models_dir, tmp_path):
