@@ -108,7 +108,7 @@ class URSettings(BaseModel):
     base_y: float = 0.0
     base_z: float = 0.0
     base_yaw: float = 0.0
-    tcp_offset_z: float = 0.126  # flange to fingertips of the soft hand, m (set on the robot as TCP)
+    tcp_offset_z: float = 0.121  # flange to fingertips of the soft hand, m (set on the robot as TCP)
     acceleration: float = 0.5
     gripper: str = "none"  # "none" (no hand attached) or "module:Class" of a GripperDriver
 

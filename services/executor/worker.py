@@ -195,6 +195,9 @@ class Worker:
             if state.is_final:
                 if not self.journal.finish(job_id, state.value, reason):
                     return None  # already final: exactly one final event per job
+                cur = self._current
+                if cur is not None and cur.plan.job_id == job_id:
+                    self._current = None  # idle as soon as the final state is out
             else:
                 self.journal.set_state(job_id, state.value)
             self.journal.set_last_event(job_id, dumps(ev).decode())

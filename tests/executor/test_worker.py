@@ -1,0 +1,193 @@
+"""Integration: real Zenoh peers on loopback + the real PyBullet adapter (UR5 + soft gripper)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from fsg.schemas import GraspPlan, JobState, PlanGrasp, StatusEvent, dumps
+
+from .conftest import Cell, family_spec, place, truth_plan
+
+FULL = ["accepted", "moving", "approaching", "closing", "lifting", "placing", "succeeded"]
+
+
+def _states(events: list[StatusEvent]) -> list[str]:
+    return [e.state.value for e in events]
+
+
+def _assert_well_formed(events: list[StatusEvent]) -> None:
+    assert [e.seq for e in events] == list(range(len(events)))
+    assert sum(e.final for e in events) == 1 and events[-1].final
+    stamps = [e.stamp for e in events]
+    assert stamps == sorted(stamps)
+
+
+def test_opaque_box_succeeds_with_the_full_ordered_sequence(cell):
+    spec = family_spec("box")
+    body = place(cell.world, spec)
+    events = cell.client.execute(truth_plan(cell.world, body, spec), timeout=60)
+    assert _states(events) == FULL, [(e.state.value, e.reason) for e in events]
+    _assert_well_formed(events)
+    closing = events[3]
+    assert closing.primitive is not None and closing.primitive.id == 2
+    assert closing.primitive.close_height_m == pytest.approx(closing.detail["close_height_m"])
+    assert cell.world.is_in_basket(body)
+    assert cell.client.last_status(events[0].job_id).state == JobState.SUCCEEDED
+    st = cell.client.state("exec1")[0]
+    assert st.state == "idle" and st.last_state == JobState.SUCCEEDED and st.adapter == "sim"
+
+
+def test_flat_object_uses_primitive_1_and_tall_object_primitive_2(cell):
+    flat = family_spec("card")
+    assert flat.dims[2] < 0.005
+    body = place(cell.world, flat, x=-0.04, y=0.03)
+    ev = cell.client.execute(truth_plan(cell.world, body, flat), timeout=60)
+    assert _states(ev) == FULL, [(e.state.value, e.reason) for e in ev]
+    assert ev[3].primitive.id == 1 and ev[3].primitive.name == "flat_small"
+    assert ev[3].primitive.close_height_m == pytest.approx(cell.config.hand.z1)
+    assert ev[3].detail["close_while_lifting"] is True
+
+    tall = family_spec("bottle")
+    assert tall.dims[2] > 0.10
+    body = place(cell.world, tall, x=0.05, y=0.0)
+    ev = cell.client.execute(truth_plan(cell.world, body, tall), timeout=60)
+    assert _states(ev) == FULL, [(e.state.value, e.reason) for e in ev]
+    assert ev[3].primitive.id == 2
+    top = cell.world.object_top_height(body)
+    # Primitive 2 closes grip_depth below the top (h* = h_m = truth here): well above the table.
+    assert ev[3].primitive.close_height_m > 0.05
+
+
+def test_plan_outside_the_workspace_fails_and_the_arm_never_moves(cell):
+    before_count = cell.adapter.motion_count
+    before_pose = cell.adapter.tcp_pose()
+    plan = GraspPlan(job_id="far-away", grasp=PlanGrasp(x=0.45, y=0.0, z=0.02, yaw_rad=0.0, width_m=0.04),
+                     heights={"predicted_m": 0.02, "measured_m": 0.02}, frame={})
+    ev = cell.client.execute(plan, timeout=20)
+    assert _states(ev) == ["failed"]
+    assert "grasp.x" in ev[0].reason and "outside the workspace" in ev[0].reason
+    assert cell.adapter.motion_count == before_count
+    assert cell.adapter.tcp_pose().distance(before_pose) < 1e-4
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda d: d.update(schema_version=2), "schema_version"),
+    (lambda d: d.pop("frame"), "frame"),
+    (lambda d: d["grasp"].update(width_m=0.2), "grasp.width_m"),
+])
+def test_invalid_plans_fail_naming_the_field(cell, mutate, field):
+    plan = GraspPlan(job_id=f"bad-{field.replace('.', '-')}", grasp=PlanGrasp(x=0.0, y=0.0, z=0.02, yaw_rad=0.0,
+                                                                            width_m=0.04),
+                     heights={"predicted_m": 0.02}, frame={})
+    raw = json.loads(dumps(plan))
+    mutate(raw)
+    f = cell.client.follow(plan.job_id)
+    time.sleep(0.05)
+    cell.client.publish_plan(json.dumps(raw).encode())
+    final = f.wait_final(20)
+    f.close()
+    assert final.state == JobState.FAILED and field in final.reason
+    assert cell.adapter.motion_count == 0 or cell.worker.executed == []
+
+
+def test_the_same_plan_published_twice_executes_once(cell):
+    spec = family_spec("box")
+    body = place(cell.world, spec)
+    plan = truth_plan(cell.world, body, spec, job_id="dup-1")
+    f = cell.client.follow(plan.job_id)
+    time.sleep(0.05)
+    cell.client.publish_plan(plan)
+    cell.client.publish_plan(plan)
+    f.wait_final(60)
+    cell.client.publish_plan(plan)  # and once more after it finished
+    time.sleep(0.5)
+    ev = f.events
+    f.close()
+    assert _states(ev) == FULL
+    _assert_well_formed(ev)
+    assert cell.worker.executed == ["dup-1"]
+
+
+def test_cancel_during_approach_ends_cancelled(cell):
+    spec = family_spec("box")
+    body = place(cell.world, spec)
+    plan = truth_plan(cell.world, body, spec, job_id="cancel-me")
+    sent = []
+
+    def on_event(e):
+        if e.state == JobState.APPROACHING and not sent:
+            sent.append(1)
+            cell.client.cancel(plan.job_id, reason="operator")
+
+    f = cell.client.follow(plan.job_id, on_event)
+    time.sleep(0.05)
+    cell.client.publish_plan(plan)
+    final = f.wait_final(60)
+    ev = f.events
+    f.close()
+    assert final.state == JobState.CANCELLED and "operator" in final.reason
+    assert "closing" not in _states(ev)
+    _assert_well_formed(ev)
+    # The arm retreated: above the table, the object not in the basket.
+    assert cell.adapter.tcp_pose().z > 0.2 and not cell.world.is_in_basket(body)
+
+
+def test_bounded_queue_rejects_when_full(tmp_path):
+    c = Cell(tmp_path, queue_capacity=1, hold_s=0.0)
+    try:
+        spec = family_spec("box")
+        body = place(c.world, spec)
+        plans = [truth_plan(c.world, body, spec, job_id=f"q{i}") for i in range(3)]
+        fs = [c.client.follow(p.job_id) for p in plans]
+        time.sleep(0.05)
+        for p in plans:
+            c.client.publish_plan(p)
+        finals = [f.wait_final(90) for f in fs]
+        for f in fs:
+            f.close()
+        assert finals[2].state == JobState.FAILED and "queue full" in finals[2].reason
+        assert finals[0].state == JobState.SUCCEEDED
+        assert c.worker.executed == ["q0", "q1"]
+    finally:
+        c.close()
+
+
+def test_camera_queryable_serves_a_frame_with_the_arm_out_of_view(cell):
+    spec = family_spec("box")
+    place(cell.world, spec)
+    frame = cell.client.capture("sim0")
+    assert frame.rgb.shape == (480, 640, 3) and frame.depth.shape == (480, 640)
+    assert frame.T_world_camera is not None and frame.table_plane is not None
+    # Depth at the image centre is about the table (1 m) or the object on it.
+    assert 0.9 < float(frame.depth_m()[240, 320]) <= 1.01
+    _, _, seg = cell.world.render()
+    crop = seg[90:390, 170:470]
+    assert not np.isin(crop, [cell.adapter.arm.body, cell.adapter.gripper.body]).any()
+
+
+def test_sim_reset_queryable_drops_objects(cell):
+    objs = cell.client.reset_scene("exec1", ["coin", "box"], seed=3)
+    assert [o["family"] for o in objs] == ["coin", "box"]
+    assert all(abs(o["position"][0]) <= 0.15 and abs(o["position"][1]) <= 0.15 for o in objs)
+    assert len(cell.world.object_ids) == 2
+
+
+def test_liveliness_disappears_when_the_worker_stops(tmp_path):
+    from fsg_executor.client import ExecutorClient
+    c = Cell(tmp_path, executor_id="live1")
+    watcher = ExecutorClient("cell1", connect=[c.endpoint])
+    try:
+        assert "live1" in watcher.executors()
+        c.client.close()
+        c.worker.stop()
+        t_end = time.monotonic() + 10
+        while time.monotonic() < t_end and "live1" in watcher.executors(timeout=0.5):
+            time.sleep(0.1)
+        assert "live1" not in watcher.executors(timeout=0.5)
+    finally:
+        watcher.close()
+        c.world.close()
