@@ -7,7 +7,7 @@ model card's "input" section. Depth in metres, invalid = 0 or NaN.
 
 RealSense-equivalent filter behaviour (librealsense rs2 spatial / temporal filters):
 - spatial: a recursive 1-D exponential filter run left->right, right->left, top->bottom,
-  bottom->top; a neighbour is blended only when both are valid and their difference is below
+  bottom->top; a neighbour is blended only when both are valid and their (raw) difference is below
   `delta` (metres; librealsense "smooth delta" of 20 depth units at 1 mm/unit), so edges survive:
   y[i] = alpha * x[i] + (1 - alpha) * y[i-1]. Defaults alpha = 0.5, delta = 0.02 m, 1 iteration
   (librealsense: alpha 0.5, delta 20, magnitude 2). Invalid pixels stay invalid (hole filling is
@@ -49,17 +49,27 @@ def _valid(d: np.ndarray) -> np.ndarray:
     return np.isfinite(d) & (d > 0)
 
 
-def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float) -> None:
-    """In place, along axis 1 (left -> right)."""
-    prev = y[:, 0].copy()
-    prev_ok = valid[:, 0].copy()
-    for j in range(1, y.shape[1]):
-        cur = y[:, j]
-        ok = valid[:, j]
-        blend = ok & prev_ok & (np.abs(cur - prev) < delta)
-        np.copyto(cur, alpha * cur + (1.0 - alpha) * prev, where=blend)
-        prev = cur
-        prev_ok = ok
+def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float, span: int = 16) -> np.ndarray:
+    """One left -> right pass along axis 1; returns the filtered array.
+
+    y[i] = alpha * x[i] + (1 - alpha) * y[i-1] where x[i] and x[i-1] are valid and closer than
+    delta, else y[i] = x[i]. The linear recurrence is evaluated by recursive doubling over `span`
+    (a power of two) neighbours: the dropped tail weighs (1 - alpha) ** span (1.5e-5 for alpha
+    0.5) times a residual below delta, i.e. sub-micrometre.
+    """
+    # In residuals e = y - x the recurrence is e[i] = a[i] * e[i-1] + a[i] * (x[i-1] - x[i]): its
+    # forcing terms are neighbour differences (< delta), so truncating the history is harmless.
+    a = np.zeros_like(y)
+    m = valid[:, 1:] & valid[:, :-1] & (np.abs(y[:, 1:] - y[:, :-1]) < delta)
+    a[:, 1:] = m * np.float32(1.0 - alpha)
+    e = np.zeros_like(y)
+    e[:, 1:] = a[:, 1:] * (y[:, :-1] - y[:, 1:])
+    s = 1
+    while s < span:
+        e[:, s:] += a[:, s:] * e[:, :-s]
+        a[:, s:] *= a[:, :-s]
+        s *= 2
+    return y + e
 
 
 def spatial_filter(depth: np.ndarray, alpha: float = 0.5, delta: float = 0.02, iterations: int = 1) -> np.ndarray:
@@ -70,11 +80,13 @@ def spatial_filter(depth: np.ndarray, alpha: float = 0.5, delta: float = 0.02, i
     valid = _valid(d)
     y = np.where(valid, d, 0).astype(np.float32)
     for _ in range(iterations):
-        _recursive_pass(y, valid, alpha, delta)
-        _recursive_pass(y[:, ::-1], valid[:, ::-1], alpha, delta)
-        yt, vt = y.T, valid.T
-        _recursive_pass(yt, vt, alpha, delta)
-        _recursive_pass(yt[:, ::-1], vt[:, ::-1], alpha, delta)
+        y = _recursive_pass(y, valid, alpha, delta)
+        y = _recursive_pass(y[:, ::-1], valid[:, ::-1], alpha, delta)[:, ::-1]
+        yt = np.ascontiguousarray(y.T)  # vertical passes on a contiguous transpose
+        vt = np.ascontiguousarray(valid.T)
+        yt = _recursive_pass(yt, vt, alpha, delta)
+        yt = _recursive_pass(yt[:, ::-1], vt[:, ::-1], alpha, delta)[:, ::-1]
+        y = np.ascontiguousarray(yt.T)
     y[~valid] = 0
     return y
 

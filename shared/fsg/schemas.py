@@ -155,6 +155,7 @@ class GraspResponse(Message):
     grasps: list[GraspOut]
     job_id: str | None = None
     overlay_png_base64: str | None = None
+    roi: dict | None = None  # the 300 x 300 crop used: {"x0", "y0", "size"} in image pixels
 
 
 class ErrorBody(BaseModel):

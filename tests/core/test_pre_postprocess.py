@@ -151,3 +151,31 @@ def test_runtime_imports_without_torch_or_pybullet():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "ok"
+
+
+def _reference_pass(x, valid, alpha, delta):
+    """Sequential form of one left -> right pass (the definition in fsg.preprocess)."""
+    y = x.copy()
+    for j in range(1, x.shape[1]):
+        m = valid[:, j] & valid[:, j - 1] & (np.abs(x[:, j] - x[:, j - 1]) < delta)
+        y[:, j] = np.where(m, alpha * x[:, j] + (1 - alpha) * y[:, j - 1], x[:, j])
+    return y
+
+
+def test_spatial_filter_matches_sequential_definition():
+    rng = np.random.default_rng(4)
+    d = (1.0 + rng.normal(0, 0.003, (40, 70))).astype(np.float32)
+    d[:, 30:] -= 0.05
+    d[rng.random(d.shape) < 0.1] = 0
+    valid = d > 0
+    from fsg.preprocess import _recursive_pass
+
+    x = np.where(valid, d, 0).astype(np.float32)
+    assert np.allclose(_recursive_pass(x, valid, 0.5, 0.02), _reference_pass(x, valid, 0.5, 0.02), atol=1e-6)
+    y = x
+    for t in (False, True):  # full filter = the four passes in order
+        y = _reference_pass(y.T if t else y, valid.T if t else valid, 0.5, 0.02)
+        y = _reference_pass(y[:, ::-1], (valid.T if t else valid)[:, ::-1], 0.5, 0.02)[:, ::-1]
+        y = y.T if t else y
+    ref = np.where(valid, y, 0)
+    assert np.allclose(spatial_filter(d), ref, atol=1e-6)
