@@ -2,7 +2,6 @@
 
 import numpy as np
 import pybullet as pb
-
 from fsg.geometry import D435_640x480
 from fsg.sim.objects import ObjectSpec, Part
 from fsg.sim.scene import SimWorld, default_camera

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from fsg.cli import main
 from fsg.sim.dataset import SCENE_FIELDS, DatasetError, generate, load_dataset, scene_camera
 

@@ -4,7 +4,6 @@ import math
 
 import cv2
 import numpy as np
-
 from fsg.geometry import GraspRectangle, width_px_to_m
 from fsg.sim.labels import LabelConfig, label_to_world, scene_grasps
 
@@ -77,8 +76,12 @@ def test_clutter_labels_keep_clear_of_other_objects(world):
     fr = world.capture(rng)
     lab = scene_grasps(fr)
     assert len(lab) > 0
+    height = 1.0 - fr.depth_ideal
+    assert len(set(lab.body_ids.tolist())) >= 2
     for i in range(len(lab)):
-        g = lab.grasp(i)
-        x, y = int(round(g.x)), int(round(g.y))
-        other = (fr.seg >= 0) & (fr.seg != lab.body_ids[i])
-        assert not other[y, x]
+        other = (fr.seg >= 0) & (fr.seg != lab.body_ids[i]) & (height > 0.004)
+        poly = np.zeros(other.shape, np.uint8)
+        cv2.fillConvexPoly(poly, np.round(lab.rects[i]).astype(np.int32), 1)
+        # no other (standing) object inside the rectangle, up to the rasterised border
+        inner = cv2.erode(poly, np.ones((3, 3), np.uint8)).astype(bool)
+        assert not (other & inner).any()

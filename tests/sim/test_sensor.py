@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from fsg.sim.sensor import SensorConfig, fuzzy_depth
 from fsg.sim.stats import highest_point
 

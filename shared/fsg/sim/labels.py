@@ -9,8 +9,9 @@ grasp at jaw offset Y is kept when
   each side, fits the hand's opening (`max_open_m`, converted to pixels at the object's depth);
 - antipodal: the silhouette's slope at both contacts lies within the friction cone
   (`cone_deg`), i.e. the contact normals are nearly along the closing line;
-- clearance: no pixel of another object inside the rectangle or under the finger footprints, and
-  the whole rectangle inside the image.
+- clearance: no pixel of another object higher than 4 mm inside the rectangle or under the
+  finger footprints (soft fingertips slide over a sheet or card), and the whole rectangle inside
+  the image.
 
 Each label carries the Cornell rectangle (4 corners, full 640 x 480 image; corners 0->1 along the
 closing line, 1->2 along the jaw), the opening width (px), the jaw size (px), and the object's
@@ -44,6 +45,7 @@ class LabelConfig:
     row_stride_px: int = 2  # jaw offsets sampled every N px
     max_per_object: int = 64  # labels kept per object (spread evenly over the candidates)
     min_object_pixels: int = 12  # smaller (almost hidden) objects get no labels
+    obstacle_min_height_m: float = 0.004  # lower parts of other objects do not block the fingers
 
 
 @dataclass
@@ -113,7 +115,9 @@ def object_grasps(body_id: int, seg: np.ndarray, height: np.ndarray, depth: np.n
     R = int(math.ceil(extent / 2 + margin + fthick + jaw + 4))
     grid = np.arange(-R, R + 1, dtype=np.float32)
     X, Y = np.meshgrid(grid, grid)  # rows: jaw offset Y, columns: position X along the closing line
-    other = (seg >= 0) & ~mask
+    # obstacles: other objects standing higher than `obstacle_min_height_m` (soft fingertips slide
+    # over a sheet or a card lying under the object)
+    other = (seg >= 0) & ~mask & (height > cfg.obstacle_min_height_m)
     out = {"rects": [], "centres": [], "angles": [], "widths": [], "heights": []}
     for ai in range(cfg.n_angles):
         theta = -math.pi / 2 + math.pi * (ai + 1) / cfg.n_angles  # (-pi/2, pi/2]

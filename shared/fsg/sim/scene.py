@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from ..geometry import D435_640x480, CameraIntrinsics, PinholeCamera, TablePlane
+from ..geometry import CameraIntrinsics, D435_640x480, PinholeCamera, TablePlane
 from .objects import ObjectSpec, Part
 from .sensor import SensorConfig, composite_rgb, fuzzy_depth, table_texture
 
@@ -352,7 +352,7 @@ class SimWorld:
         else:
             depth = depth_ideal.copy()
         seg_out = seg.copy()
-        seg_out[np.isin(seg, static) | (seg < 0)] = -1
+        seg_out[~np.isin(seg, list(self._specs))] = -1  # table, basket, a robot in view: background
         objs = []
         plane_depth = self.table_depth_image()
         height = (plane_depth - depth_ideal)  # exact for a camera looking straight down
