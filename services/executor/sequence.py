@@ -35,8 +35,8 @@ class MotionConfig:
     approach_speed: float = 0.06  # last `approach_clearance` before the closing height
     approach_clearance: float = 0.04
     lift_speed: float = 0.15
-    close_lift: float = 0.02  # primitive 1: rise while closing
-    close_lift_speed: float = 0.02
+    close_lift: float = 0.015  # primitive 1: rise while closing
+    close_lift_speed: float = 0.01
     close_lift_delay_s: float = 0.15  # primitive 1: fingers start sweeping along the table first
     pressure: float = 1.0
     lift_min_height: float = 0.10  # object's lowest point above the table to count as lifted

@@ -246,7 +246,7 @@ class SimAdapter(RobotAdapter):
                 self._move_joints(self._ready_q, 1.5)
                 self._at_home = False
             start = self.tcp_pose()
-        goal = TcpPose(pose.x, pose.y, pose.z, _closest_yaw(pose.yaw, start.yaw))
+            goal = TcpPose(pose.x, pose.y, pose.z, self._best_yaw(pose, start.yaw))
         dist = start.distance(goal)
         # Rotation counts as 0.1 m per rad of yaw for the profile's duration.
         T, s = trapezoid(max(dist, 0.1 * abs(goal.yaw - start.yaw)), speed, self.accel)
@@ -264,6 +264,23 @@ class SimAdapter(RobotAdapter):
                                    f"(IK error {err * 1000:.1f} mm)")
             self._tick()
         self._settle(goal)
+
+    def _best_yaw(self, pose: TcpPose, current: float) -> float:
+        """Of the yaws equivalent modulo pi (symmetric hand), the one nearest the current yaw whose
+        wrist-3 angle stays clear of its +-pi limit (checked by IK at the goal)."""
+        near = _closest_yaw(pose.yaw, current)
+        if self.arm is None:
+            return near
+        best, best_cost = near, None
+        for k in (0, -1, 1):
+            yaw = near + k * math.pi
+            r = self.arm.ik(self._tool_position(pose.with_z(pose.z), self.gripper.params.tcp_offset),
+                            _down_quat(yaw), rest=self._ready_q)
+            margin = math.pi - abs(float(r.q[5]))
+            cost = (r.position_error > 1e-3 or r.orientation_error > 1e-2 or margin < 0.3, abs(k))
+            if best_cost is None or cost < best_cost:
+                best, best_cost = yaw, cost
+        return best
 
     def _settle(self, goal: TcpPose, tol: float = 0.001, timeout: float = 0.5) -> None:
         """Hold the goal until the TCP is within `tol` (m) or `timeout` (s) of simulated time."""
