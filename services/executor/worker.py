@@ -201,10 +201,10 @@ class Worker:
             else:
                 self.journal.set_state(job_id, state.value)
             self.journal.set_last_event(job_id, dumps(ev).decode())
+            self.last_job, self.last_state = job_id, state
             if self.session is not None:
                 self.session.put(keys.status(self.config.cell, job_id), dumps(ev),
                                  congestion_control=zenoh.CongestionControl.BLOCK)
-            self.last_job, self.last_state = job_id, state
         log.info("job %s seq %d %s%s", job_id, seq, state.value, f" ({reason})" if reason else "")
         return ev
 
@@ -309,10 +309,10 @@ class Worker:
             ev = StatusEvent(job_id=job_id, seq=seq, state=JobState.FAILED, executor_id=self.config.executor_id,
                              reason=reason)
             self.journal.set_last_event(job_id, dumps(ev).decode())
+            self.last_job, self.last_state = job_id, JobState.FAILED
             if self.session is not None:
                 self.session.put(keys.status(self.config.cell, job_id), dumps(ev),
                                  congestion_control=zenoh.CongestionControl.BLOCK)
-            self.last_job, self.last_state = job_id, JobState.FAILED
         log.info("job %s rejected: %s", job_id, reason)
 
     def validate(self, plan: GraspPlan) -> str | None:

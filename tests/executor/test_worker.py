@@ -137,19 +137,22 @@ def test_cancel_during_approach_ends_cancelled(cell):
 
 
 def test_bounded_queue_rejects_when_full(tmp_path):
-    c = Cell(tmp_path, queue_capacity=1, hold_s=0.0)
+    c = Cell(tmp_path, queue_capacity=1, hold_s=6.0)  # the first job holds 6 s (simulated)
     try:
         spec = family_spec("box")
         body = place(c.world, spec)
         plans = [truth_plan(c.world, body, spec, job_id=f"q{i}") for i in range(3)]
         fs = [c.client.follow(p.job_id) for p in plans]
         time.sleep(0.05)
-        for p in plans:
-            c.client.publish_plan(p)
+        c.client.publish_plan(plans[0])
+        assert fs[0].wait_for(lambda e: e.state == JobState.MOVING, 20) is not None
+        c.client.publish_plan(plans[1])  # waits in the queue (capacity 1)
+        c.client.publish_plan(plans[2])  # rejected
         finals = [f.wait_final(90) for f in fs]
         for f in fs:
             f.close()
         assert finals[2].state == JobState.FAILED and "queue full" in finals[2].reason
+        assert [e.state.value for e in fs[2].events] == ["failed"]
         assert finals[0].state == JobState.SUCCEEDED
         assert c.worker.executed == ["q0", "q1"]
     finally:
