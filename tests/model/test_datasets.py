@@ -4,9 +4,13 @@ import math
 
 import cv2
 import numpy as np
-
-from fsg.train.datasets import (detect_format, iter_dataset, read_cornell_rects, read_jacquard_rects,
-                                shift_rects)
+from fsg.train.datasets import (
+    detect_format,
+    iter_dataset,
+    read_cornell_rects,
+    read_jacquard_rects,
+    shift_rects,
+)
 
 
 def _write_rgb(path, rgb):

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from fsg.geometry import GraspRectangle
 from fsg.train.datasets import GraspSample
 from fsg.train.evaluate import evaluate_model, evaluate_scene, format_table, summarise

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from fsg.geometry import GraspRectangle, angle_difference
 from fsg.train.augment import apply_transform, augment, similarity_matrix
 from fsg.train.labels import compact_polygon, paint_labels

@@ -4,7 +4,6 @@ import json
 
 import cv2
 import numpy as np
-
 from fsg.cli import main
 
 

@@ -1,7 +1,6 @@
 """fsg.sim scene dict -> GraspSample: crop offset, heights, categories (scene dict built by hand)."""
 
 import numpy as np
-
 from fsg.geometry import GraspRectangle
 from fsg.train.sim_adapter import scene_to_sample
 

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import torch
-
 from fsg.model import build_model
 from fsg.train.trainer import TrainConfig, input_spec, make_example, map_losses, train
 

@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-
 from fsg.geometry import GraspRectangle
 from fsg.train.datasets import GraspSample
 

@@ -21,12 +21,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from fsg.model import HEIGHT_SCALE_M, SPECS, WIDTH_SCALE_PX, build_model
 from fsg.preprocess import normalise_input
 
-from .augment import AugmentConfig, augment
+from .augment import augment
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
 
