@@ -239,7 +239,8 @@ def _bowl(split, seed, rng):
         q = _quat_zy(a, -flare)
         parts.append(Part("box", (t / 2, seg / 2, h / 2 / math.cos(flare)), (rc * math.cos(a), rc * math.sin(a), 0), q))
     kind = "steel" if rng.uniform() < 0.7 else "chrome"
-    return _spec(split, "bowl", seed, kind, parts, (2 * r, 2 * r, h), _mass(2 * math.pi * r * h * t, 7800),
+    # 0.8 mm sheet steel (the collision walls are thicker): 60-90 g like a small stainless bowl
+    return _spec(split, "bowl", seed, kind, parts, (2 * r, 2 * r, h), _mass(2 * math.pi * r * (h + 0.5 * r) * 0.0008, 7800),
                  _metal_rgba(rng, kind), friction=0.5, upright_prob=0.9)
 
 
