@@ -88,3 +88,20 @@ def test_bad_input_names_the_field():
     with pytest.raises(ValueError, match="material"):
         fuzzy_depth(np.ones((4, 4), np.float32), np.zeros((4, 4), np.int32), {0: "unobtainium"},
                     np.random.default_rng(0))
+
+
+def test_stereo_mode_sees_opaque_and_looks_through_glass():
+    """The physically based mode (IR dot pattern pair + SGBM): depth emerges from matching."""
+    from fsg.sim.scene import SimWorld
+
+    with SimWorld(seed=0, sensor="stereo") as w:
+        b, fr = place(w, spec_of("box"), seed=1)
+        n, miss, off, within5 = _errors(fr, b)
+        assert within5 >= 0.6 and miss + off <= 0.3
+        tbl = (fr.seg == -1) & (fr.depth > 0)
+        assert tbl.mean() > 0.8 and np.std(fr.depth[tbl] - fr.depth_ideal[tbl]) < 0.01
+        b, fr = place(w, spec_of("glass"), seed=1)
+        n, miss, off, _ = _errors(fr, b)
+        assert miss + off >= 0.8  # the dots land on the table behind the glass
+        left, right = w.last_ir_pair
+        assert left.shape == right.shape == fr.depth.shape and left.dtype == np.uint8

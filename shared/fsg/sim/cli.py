@@ -1,6 +1,6 @@
 """`fsg data ...`: generate, preview and measure synthetic fuzzy-depth datasets.
 
-    fsg data generate --out DIR --scenes N --split train|test --seed S [--sensor fuzzy|ideal]
+    fsg data generate --out DIR --scenes N --split train|test --seed S [--sensor fuzzy|ideal|stereo]
                       [--clutter K] [--shard-size 50] [--workers 1]
     fsg data preview DIR --out PNG [--scenes 8]
     fsg data stats DIR [--json PATH] [--max-scenes N]
@@ -81,8 +81,9 @@ def register(subparsers) -> None:
     g.add_argument("--scenes", type=_positive, required=True, help="number of scenes")
     g.add_argument("--split", choices=("train", "test"), default="train", help="object split")
     g.add_argument("--seed", type=int, default=0, help="dataset seed (scene i uses (seed, i))")
-    g.add_argument("--sensor", choices=("fuzzy", "ideal"), default="fuzzy",
-                   help="fuzzy: D435-like depth artefacts; ideal: true depth (same RGB)")
+    g.add_argument("--sensor", choices=("fuzzy", "ideal", "stereo"), default="fuzzy",
+                   help="fuzzy: D435-like depth artefacts (parametric); ideal: true depth (same RGB); "
+                        "stereo: rendered IR dot-pattern pair + OpenCV SGBM (physically based, slower)")
     g.add_argument("--clutter", type=_positive, default=1, help="up to K objects per scene (1 = isolated)")
     g.add_argument("--shard-size", type=_positive, default=50, help="scenes per shard")
     g.add_argument("--workers", type=_positive, default=1, help="worker processes")

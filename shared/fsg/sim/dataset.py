@@ -11,7 +11,8 @@ dataset is deterministic for a seed and shards can be regenerated / resumed inde
 
     rgb             (H, W, 3) uint8   composited colour image
     depth           (H, W) float32    sensor depth along the optical axis, m, 0 = invalid
-                                      (fuzzy, or the true depth when sensor == "ideal")
+                                      (fuzzy; true depth when sensor == "ideal"; IR stereo + SGBM
+                                      when sensor == "stereo")
     depth_ideal     (H, W) float32    true depth, m
     seg             (H, W) int32      object index per pixel into `objects` (-1 = table/basket)
     objects         list[dict]        per object: index, body_id, shape_id, family, material,
@@ -29,7 +30,7 @@ dataset is deterministic for a seed and shards can be regenerated / resumed inde
     intrinsics      (4,) float64      fx, fy, cx, cy (px); image_size (2,) int: width, height
     T_world_camera  (4, 4) float64    camera-to-world extrinsic (p_world = T @ p_camera)
     table_plane     (4,) float64      table plane (a, b, c, d) in the camera frame, n.p + d = 0
-    scene_index     int; split "train"|"test"; seed int; sensor "fuzzy"|"ideal"; generator_version str
+    scene_index     int; split "train"|"test"; seed int; sensor "fuzzy"|"ideal"|"stereo"; generator_version str
 
 `scene_camera(scene)` / `scene_table_plane(scene)` rebuild the geometry objects.
 """
@@ -191,6 +192,18 @@ def _mp_make_shard(args):
     return _make_shard((*args, None))
 
 
+def _sensor_config_dict(sensor: str) -> dict:
+    from .sensor import SensorConfig
+
+    if sensor == "fuzzy":
+        return SensorConfig().to_dict()
+    if sensor == "stereo":
+        from .stereo import StereoConfig
+
+        return dict(asdict(StereoConfig()), model="stereo")
+    return SensorConfig.ideal().to_dict()
+
+
 def generate(out, scenes: int, split: str = "train", seed: int = 0, sensor: str = "fuzzy", clutter: int = 1,
              shard_size: int = SHARD_SIZE, workers: int = 1, compress: bool = True, progress: bool = True) -> dict:
     """Write (or complete) a dataset of `scenes` scenes in `out`; returns a summary dict.
@@ -201,19 +214,18 @@ def generate(out, scenes: int, split: str = "train", seed: int = 0, sensor: str 
     from tqdm import tqdm
 
     from .labels import LabelConfig
-    from .sensor import SensorConfig
 
     if split not in ("train", "test"):
         raise DatasetError(f"split must be 'train' or 'test', got {split!r}")
-    if sensor not in ("fuzzy", "ideal"):
-        raise DatasetError(f"sensor must be 'fuzzy' or 'ideal', got {sensor!r}")
+    if sensor not in ("fuzzy", "ideal", "stereo"):
+        raise DatasetError(f"sensor must be 'fuzzy', 'ideal' or 'stereo', got {sensor!r}")
     if scenes <= 0 or shard_size <= 0 or clutter <= 0 or workers <= 0:
         raise DatasetError("scenes, shard_size, clutter and workers must be positive")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {"generator_version": GENERATOR_VERSION, "split": split, "seed": int(seed), "sensor": sensor,
             "clutter": int(clutter), "shard_size": int(shard_size),
-            "sensor_config": SensorConfig().to_dict() if sensor == "fuzzy" else SensorConfig.ideal().to_dict(),
+            "sensor_config": _sensor_config_dict(sensor),
             "label_config": asdict(LabelConfig())}
     man_path = out / "manifest.json"
     if man_path.exists():

@@ -32,6 +32,7 @@ BASKET_WALL_H = 0.08
 BASKET_WALL_T = 0.01
 CAMERA_POS = (0.0, 0.0, 1.0)
 NEAR, FAR = 0.05, 3.0
+SENSORS = ("fuzzy", "ideal", "stereo")
 
 
 def default_camera(height: float = CAMERA_POS[2], intrinsics: CameraIntrinsics = D435_640x480) -> PinholeCamera:
@@ -113,15 +114,16 @@ class SimWorld:
     """The simulated cell: table, basket, dropped objects and the overhead fuzzy-depth camera.
 
     seed: seeds the sensor noise and the table texture of each capture sequence;
-    sensor: "fuzzy" (D435-like artefacts) or "ideal" (true depth, same composited RGB);
+    sensor: "fuzzy" (parametric D435-like artefacts), "ideal" (true depth, same composited RGB) or
+    "stereo" (rendered IR dot-pattern pair + SGBM, fsg.sim.stereo);
     client: an existing PyBullet physics client id to build into (else a new DIRECT one).
     """
 
     def __init__(self, seed: int = 0, sensor: str = "fuzzy", client: int | None = None,
                  camera: PinholeCamera | None = None, sensor_config: SensorConfig | None = None,
                  time_step: float = 1.0 / 240.0):
-        if sensor not in ("fuzzy", "ideal"):
-            raise ValueError(f"sensor must be 'fuzzy' or 'ideal', got {sensor!r}")
+        if sensor not in SENSORS:
+            raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
         self.sensor = sensor
         self.sensor_config = sensor_config or SensorConfig()
         self.rng = np.random.default_rng(seed)
@@ -323,11 +325,15 @@ class SimWorld:
         """The table plane z = 0 in the camera frame."""
         return _plane_world_to_camera(self.camera)
 
-    def render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(rgb uint8 (H, W, 3), true depth float32 m, seg int32) of one TinyRenderer pass."""
+    def render(self, T_world_camera: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rgb uint8 (H, W, 3), true depth float32 m, seg int32) of one TinyRenderer pass.
+
+        T_world_camera: render from another pose with the same intrinsics (default: the camera)."""
         k = self.camera.intrinsics
+        view = self._view if T_world_camera is None else \
+            view_matrix(PinholeCamera(k, T_world_camera)).T.flatten().tolist()
         _, _, rgba, buf, seg = pb.getCameraImage(
-            k.width, k.height, viewMatrix=self._view, projectionMatrix=self._proj,
+            k.width, k.height, viewMatrix=view, projectionMatrix=self._proj,
             renderer=pb.ER_TINY_RENDERER, shadow=0, lightDirection=(0.3, 0.2, 1.0),
             lightAmbientCoeff=0.55, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
             physicsClientId=self.client)
@@ -349,6 +355,8 @@ class SimWorld:
         if self.sensor == "fuzzy":
             depth = fuzzy_depth(depth_ideal, seg, materials, rng, self.sensor_config,
                                 intrinsics=self.camera.intrinsics, table_depth=self.table_depth_image())
+        elif self.sensor == "stereo":
+            depth = self._stereo_depth(rgb, depth_ideal, seg, materials, rng)
         else:
             depth = depth_ideal.copy()
         seg_out = seg.copy()
@@ -364,6 +372,18 @@ class SimWorld:
         return SimFrame(rgb=rgb, depth=depth.astype(np.float32), depth_ideal=depth_ideal, seg=seg_out,
                         camera=self.camera, table_plane=_plane_world_to_camera(self.camera), objects=objs,
                         static_ids=static, sensor=self.sensor)
+
+    def _stereo_depth(self, rgb, depth_ideal, seg, materials, rng) -> np.ndarray:
+        from .stereo import StereoConfig, ir_pair, sgbm_depth
+
+        cfg = getattr(self, "stereo_config", None) or StereoConfig()
+        T_r = self.camera.T_world_camera.copy()
+        T_r[:3, 3] += T_r[:3, 0] * cfg.baseline_m  # right imager: +baseline along optical x
+        _, depth_r, seg_r = self.render(T_r)
+        left, right = ir_pair(rgb, depth_ideal, seg, depth_r, seg_r, materials, self.camera.intrinsics,
+                              self.table_depth_image(), rng, cfg)
+        self.last_ir_pair = (left, right)
+        return sgbm_depth(left, right, self.camera.intrinsics, cfg)
 
     def table_depth_image(self) -> np.ndarray:
         """Depth (m) of the table plane z = 0 at every pixel, float32 (H, W)."""

@@ -92,7 +92,7 @@ def dataset_stats(path, max_scenes: int | None = None) -> dict:
     from .dataset import load_dataset
 
     ds = load_dataset(path)
-    sigma = float(ds.manifest.get("sensor_config", {}).get("sigma_1m", 0.0015) or 0.0015)
+    sigma = float(ds.manifest.get("sensor_config", {}).get("sigma_1m", 0.0015) or 0.0015)  # fuzzy default
     acc = {c: {"pixels": 0, "missing": 0, "off10": 0, "within5": 0, "errors": [], "objects": 0, "scenes": 0,
                "hits": 0, "height_sigma": []} for c in CATEGORIES}
     n = len(ds) if max_scenes is None else min(len(ds), max_scenes)
