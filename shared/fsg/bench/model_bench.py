@@ -34,17 +34,25 @@ def _time(fn, repeats: int, warmup: int) -> dict:
             "min_ms": round(ts[0], 3)}
 
 
-def _calibration_inputs(card: dict, data_dir: str | None, n: int, seed: int) -> list[np.ndarray]:
-    """Network inputs from real test scenes (pre-processed as the service does), or noise."""
-    c = len(card["input"]["channels"])
-    if data_dir:
-        try:
-            from ..train.datasets import network_inputs_from_scenes  # type: ignore
+def _test_samples(data_dir: str | None, n: int):
+    """Pre-processed test samples (fsg.train.datasets, the service's pre-processing), or []."""
+    if not data_dir:
+        return []
+    from ..train.datasets import load_samples
 
-            return [x[None] for x in network_inputs_from_scenes(data_dir, card["input"], limit=n)]
-        except (ImportError, FileNotFoundError, AttributeError):
-            pass
+    return load_samples(data_dir, limit=n)
+
+
+def _calibration_inputs(card: dict, samples, n: int, seed: int) -> list[np.ndarray]:
+    """Network inputs of real test scenes normalised as the service does (noise without data)."""
+    from ..preprocess import normalise_input
+
+    spec = card["input"]
+    uses_rgb = any(c in ("r", "g", "b") for c in spec["channels"])
+    if samples:
+        return [normalise_input(s.rgb if uses_rgb else None, s.depth, spec)[None] for s in samples[:n]]
     rng = np.random.default_rng(seed)
+    c = len(spec["channels"])
     return [rng.normal(0, 0.3, (1, c, 300, 300)).astype(np.float32) for _ in range(n)]
 
 
@@ -114,24 +122,24 @@ def bench_model(name: str, models_dir: Path, data_dir: str | None, threads: int,
     row["ort-fp32"] = _time(lambda: sess.run(None, {"input": x}), repeats, warmup)
     # int8: quantise, time, and check accuracy against fp32 on the test split
     work_dir.mkdir(parents=True, exist_ok=True)
-    q_path = quantize_int8(onnx_path, work_dir / f"{name}.int8.onnx",
-                           _calibration_inputs(card, data_dir, 16, seed))
+    loaded = _test_samples(data_dir, eval_scenes + 16)
+    samples, calib = loaded[:eval_scenes], loaded[eval_scenes:]  # calibrate on scenes not scored
+    q_path = quantize_int8(onnx_path, work_dir / f"{name}.int8.onnx", _calibration_inputs(card, calib, 16, seed))
     qs = _ort_session(q_path, threads)
     row["ort-int8"] = _time(lambda: qs.run(None, {"input": x}), repeats, warmup)
-    row["int8_accuracy"] = _int8_verdict(onnx_path, q_path, card, data_dir, eval_scenes)
+    row["int8_accuracy"] = _int8_verdict(onnx_path, q_path, card, samples, threads)
     return row
 
 
-def _int8_verdict(fp32: Path, int8: Path, card: dict, data_dir: str | None, scenes: int) -> dict:
-    if not data_dir:
+def _int8_verdict(fp32: Path, int8: Path, card: dict, samples, threads: int) -> dict:
+    """Top-1 grasp accuracy of fp32 vs int8 on the same test scenes (fsg eval's code)."""
+    if not samples:
         return {"checked": False, "reason": "no test data given (--data)"}
-    try:
-        from ..train.evaluate import evaluate_onnx  # type: ignore
-    except ImportError as exc:
-        return {"checked": False, "reason": f"evaluation unavailable: {exc}"}
-    a = evaluate_onnx(str(fp32), data_dir, card=card, limit=scenes)["grasp_accuracy"]
-    b = evaluate_onnx(str(int8), data_dir, card=card, limit=scenes)["grasp_accuracy"]
-    return {"checked": True, "fp32": a, "int8": b, "accepted": bool(b >= a - 0.01), "scenes": scenes}
+    from ..train.evaluate import evaluate_model
+
+    a = evaluate_model(fp32, samples, card, threads=threads, progress=False)["grasp_accuracy"]
+    b = evaluate_model(int8, samples, card, threads=threads, progress=False)["grasp_accuracy"]
+    return {"checked": True, "fp32": a, "int8": b, "accepted": bool(b >= a - 0.01), "scenes": len(samples)}
 
 
 def run(models: list[str], models_dir: str, data_dir: str | None, threads: int = 2, repeats: int = 30,
