@@ -4,31 +4,12 @@ capture (Zenoh camera queryable) -> POST /grasp execute=true -> plan on Zenoh ->
 import socket
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
 
 
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def random_models(tmp_path_factory) -> Path:
-    """Random-weight models of the shipped interface, exported at test time (not a fake)."""
-    pytest.importorskip("torch")
-    from fsg.model.export import export_random_model, sha256_file
-    from fsg.train.cards import base_card, write_card
-
-    d = tmp_path_factory.mktemp("models")
-    for i, name in enumerate(("fsg", "ggcnn2-rgbd", "ggcnn2-depth")):
-        export_random_model(name, d / f"{name}.onnx", seed=i)
-        card = base_card(name, "random-test")
-        card["onnx_sha256"] = sha256_file(d / f"{name}.onnx")
-        write_card(card, d / f"{name}.json")
-    return d
 
 
 def test_cell_demo_runs_the_whole_loop(random_models, tmp_path):

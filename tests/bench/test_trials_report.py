@@ -5,7 +5,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-
 from fsg.bench.grasp_bench import contact_sheet, plot, table_categories, table_one
 from fsg.bench.report import markdown_table, write_json
 from fsg.bench.trials import make_trials, summarise
