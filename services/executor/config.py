@@ -10,10 +10,9 @@ import json
 from pathlib import Path
 from typing import Literal
 
+from fsg.primitives import HandConstants
 from pydantic import BaseModel, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
-
-from fsg.primitives import HandConstants
 
 from .sequence import MotionConfig
 

@@ -44,6 +44,7 @@ class MotionConfig:
     basket_xy: tuple[float, float] = (0.0, 0.40)
     basket_clearance: float = 0.10  # object's lowest point above the basket walls' base when released
     settle_s: float = 0.8
+    release_height: float = 0.03  # object's lowest point above the basket floor at release (m)
 
 
 @dataclass(frozen=True)
@@ -101,9 +102,14 @@ def run_grasp(adapter: RobotAdapter, target: GraspTarget, choice: PrimitiveChoic
 
     transit_z = max(lift_z, close_z + cfg.basket_clearance + 0.08)
     report(JobState.PLACING, detail={"basket_xy": list(cfg.basket_xy)})
-    adapter.move_linear(TcpPose(cfg.basket_xy[0], cfg.basket_xy[1], transit_z, target.yaw), cfg.move_speed)
+    over = TcpPose(cfg.basket_xy[0], cfg.basket_xy[1], transit_z, target.yaw)
+    adapter.move_linear(over, cfg.move_speed)
+    _check(adapter, cfg, "object dropped during the transfer to the basket")
+    # Lower the object to `release_height` above the basket floor before letting go.
+    adapter.move_linear(over.with_z(max(close_z, 0.0) + cfg.release_height), cfg.lift_speed)
     adapter.gripper_open()
     adapter.wait(cfg.settle_s)
+    adapter.move_linear(over, cfg.move_speed)
     placed = adapter.object_placed()
     if placed is False:
         raise GraspFailed("object not in the basket after release")

@@ -30,13 +30,20 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
-from pydantic import ValidationError
-
 from fsg import keys
 from fsg.geometry import GeometryError
 from fsg.primitives import select_primitive
-from fsg.schemas import (ControlCommand, ExecutorState, GraspPlan, JobState, PrimitiveOut, StatusEvent, dumps,
-                         loads)
+from fsg.schemas import (
+    ControlCommand,
+    ExecutorState,
+    GraspPlan,
+    JobState,
+    PrimitiveOut,
+    StatusEvent,
+    dumps,
+    loads,
+)
+from pydantic import ValidationError
 
 from .adapters.base import AdapterError, MotionInterrupted, RobotAdapter, SafetyStop
 from .config import ExecutorConfig
@@ -476,7 +483,6 @@ class Worker:
 def reset_scene(adapter, families, seed: int = 0, split: str = "test") -> list[dict]:
     """Simulation only: clear the table and drop one object of each family (seeded)."""
     import numpy as np
-
     from fsg.sim.objects import object_library
     world = getattr(adapter, "world", None)
     if world is None:

@@ -37,7 +37,6 @@ def place(world, spec, x=0.03, y=-0.02, yaw=0.3):
 def truth_plan(world, body, spec, job_id=None, **kw):
     """A GraspPlan from the true pose and height of an upright object: across its narrower side."""
     import pybullet as p
-
     from fsg.schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights
     (x, y, _z), q = world.object_pose(body)
     yaw = p.getEulerFromQuaternion(q)[2]

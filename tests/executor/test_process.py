@@ -9,7 +9,6 @@ import sys
 import time
 
 import pytest
-
 from fsg.schemas import FrameInfo, GraspPlan, JobState, PlanGrasp, PlanHeights
 
 from .conftest import free_port

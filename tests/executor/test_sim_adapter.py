@@ -6,7 +6,6 @@ import threading
 import time
 
 import pytest
-
 from fsg_executor.adapters.base import AdapterError, MotionInterrupted, SafetyState, TcpPose
 
 from .conftest import family_spec, place

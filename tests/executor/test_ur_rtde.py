@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 import pytest
-
 from fsg_executor.adapters.base import MotionInterrupted, SafetyState, SafetyStop, TcpPose
 from fsg_executor.adapters.ur_rtde import URRTDEAdapter, _matrix_from_rotvec, _rotvec_from_matrix
 

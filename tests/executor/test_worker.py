@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-
 from fsg.schemas import GraspPlan, JobState, PlanGrasp, StatusEvent, dumps
 
 from .conftest import Cell, family_spec, place, truth_plan
@@ -54,11 +53,13 @@ def test_flat_object_uses_primitive_1_and_tall_object_primitive_2(cell):
     tall = family_spec("bottle")
     assert tall.dims[2] > 0.10
     body = place(cell.world, tall, x=0.05, y=0.0)
-    ev = cell.client.execute(truth_plan(cell.world, body, tall), timeout=60)
+    plan = truth_plan(cell.world, body, tall)
+    ev = cell.client.execute(plan, timeout=60)
     assert _states(ev) == FULL, [(e.state.value, e.reason) for e in ev]
     assert ev[3].primitive.id == 2
-    top = cell.world.object_top_height(body)
     # Primitive 2 closes grip_depth below the top (h* = h_m = truth here): well above the table.
+    top = plan.heights.predicted_m
+    assert ev[3].primitive.close_height_m == pytest.approx(top - cell.config.hand.grip_depth, abs=1e-6)
     assert ev[3].primitive.close_height_m > 0.05
 
 

@@ -1,8 +1,15 @@
 """Robot adapters behind one interface (`base.RobotAdapter`); import implementations lazily:
 `sim` needs pybullet (the sim extra), `ur_rtde` needs the ur_rtde package (the ur extra)."""
 
-from .base import (AdapterError, GripperState, MotionInterrupted, RobotAdapter, SafetyState, SafetyStop,
-                   TcpPose)
+from .base import (
+    AdapterError,
+    GripperState,
+    MotionInterrupted,
+    RobotAdapter,
+    SafetyState,
+    SafetyStop,
+    TcpPose,
+)
 
 __all__ = ["AdapterError", "GripperState", "MotionInterrupted", "RobotAdapter", "SafetyState", "SafetyStop",
            "TcpPose", "make_adapter"]

@@ -22,8 +22,15 @@ import time
 
 import numpy as np
 
-from .base import (AdapterError, GripperState, MotionInterrupted, RobotAdapter, SafetyState,
-                   SafetyStop, TcpPose)
+from .base import (
+    AdapterError,
+    GripperState,
+    MotionInterrupted,
+    RobotAdapter,
+    SafetyState,
+    SafetyStop,
+    TcpPose,
+)
 
 PHYSICS_HZ = 240
 TICK_STEPS = 2  # physics steps per control tick (120 Hz control)
@@ -124,7 +131,6 @@ class SimAdapter(RobotAdapter):
             if self.gripper is not None:
                 return
             import pybullet as p
-
             from fsg.sim.soft_gripper import SoftGripper, SoftGripperParams
             from fsg.sim.ur5 import CAMERA_CLEAR_Q, UR5
             self._p = p

@@ -25,8 +25,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .base import (AdapterError, GripperState, MotionInterrupted, RobotAdapter, SafetyState, SafetyStop,
-                   TcpPose)
+from .base import (
+    AdapterError,
+    GripperState,
+    MotionInterrupted,
+    RobotAdapter,
+    SafetyState,
+    SafetyStop,
+    TcpPose,
+)
 
 # Home joints (rad) of the cell's UR5: arm raised behind the base, out of the camera's view.
 HOME_Q = (3.1, -1.2, 0.3, -0.7, -1.5708, 0.0)
