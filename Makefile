@@ -34,7 +34,9 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check shared services tests
 
 bench: $(STAMP)
-	$(PY) -m fsg.cli bench all --reduced --out bench-results
+	# a small unseen-object test split for the int8 accuracy check (seeded, resumable)
+	$(PY) -m fsg.cli data generate --out data/bench-test --split test --scenes 40 --seed 2
+	$(PY) -m fsg.cli bench all --reduced --data data/bench-test --out bench-results
 
 data: $(STAMP)
 	$(PY) -m fsg.cli data generate --out data/train --split train --scenes 2000 --seed 1
