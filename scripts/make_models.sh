@@ -11,7 +11,7 @@ PY=${PY:-.venv/bin/python}
 TRAIN_SCENES=${TRAIN_SCENES:-2000}
 TEST_SCENES=${TEST_SCENES:-500}
 EPOCHS=${EPOCHS:-40}
-FSG_MAX_MIN=${FSG_MAX_MIN:-18}
+FSG_MAX_MIN=${FSG_MAX_MIN:-14}
 BASE_MAX_MIN=${BASE_MAX_MIN:-8}
 export OMP_NUM_THREADS=2
 
@@ -27,8 +27,9 @@ fi
 mkdir -p runs/cache models
 rm -f runs/cache/train.pkl runs/cache/test.pkl  # pre-processed crops of THIS data, rebuilt once
 for name in fsg ggcnn2-rgbd ggcnn2-depth; do
-  cap=$BASE_MAX_MIN; [[ $name == fsg ]] && cap=$FSG_MAX_MIN
-  $PY -m fsg.cli release --model "$name" --train data/train --test data/test \
+  cap=$BASE_MAX_MIN; lr=3e-3
+  [[ $name == fsg ]] && { cap=$FSG_MAX_MIN; lr=1e-3; }  # 3e-3 killed every ReLU of FSG (constant output)
+  $PY -m fsg.cli release --model "$name" --train data/train --test data/test --lr "$lr" \
       --models models --runs runs --epochs "$EPOCHS" --max-minutes "$cap" --threads 2 \
       --train-cache runs/cache/train.pkl --test-cache runs/cache/test.pkl
 done
