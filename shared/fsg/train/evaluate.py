@@ -13,7 +13,8 @@ Metrics (per scene, on its crop):
   (else the nearest rectangle by centre distance). h is the model's height head h*; for models
   without one (GG-CNN2 baselines) it is the measured height h_m = table height from a RANSAC
   plane fit of the crop minus the filled depth reading, as the service does (postprocess
-  rank_grasps uses h_m as h* then).
+  rank_grasps uses h_m as h* then). height_median_ae_mm: the median, robust to the depth
+  outliers (specular spikes up to metres behind the surface) that dominate the baselines' mean.
 - per_class: the same per object category (a scene counts in every category of its objects).
 - inference_ms: mean onnxruntime time of one (1, C, 300, 300) forward pass.
 """
@@ -114,7 +115,8 @@ def summarise(results: list[SceneResult]) -> dict:
         return {"scenes": len(rs),
                 "grasp_accuracy": float(np.mean([r.top1 for r in rs])) if rs else float("nan"),
                 "grasp_accuracy_top5": float(np.mean([r.top5 for r in rs])) if rs else float("nan"),
-                "height_mae_mm": float(np.mean(errs) * 1000) if errs else None}
+                "height_mae_mm": float(np.mean(errs) * 1000) if errs else None,
+                "height_median_ae_mm": float(np.median(errs) * 1000) if errs else None}
 
     out = block(results)
     per = defaultdict(list)
