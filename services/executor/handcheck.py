@@ -20,12 +20,31 @@ import numpy as np
 CLASSES = ("transparent", "specular", "flat", "small", "opaque")
 
 
+@dataclass(frozen=True)
+class TrialRecord:
+    """One trial: the object (family, shape id), whether it was dropped lying (tilted > 45 deg),
+    label height h (m), width (m), primitive, closing height (m), outcome, failure reason, and the
+    object's highest lift above the table during the job (m)."""
+
+    family: str
+    shape_id: str
+    lying: bool
+    height_m: float
+    width_m: float
+    primitive: int
+    close_height_m: float
+    ok: bool
+    reason: str
+    max_lift_m: float
+
+
 @dataclass
 class ClassResult:
     trials: int = 0
     successes: int = 0
     by_primitive: dict = field(default_factory=dict)  # primitive id -> [successes, trials]
     failures: dict = field(default_factory=dict)  # reason -> count
+    records: list = field(default_factory=list)  # one TrialRecord per trial
 
     @property
     def rate(self) -> float:
@@ -33,8 +52,10 @@ class ClassResult:
 
 
 def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: str = "floating",
-                   seed: int = 0, progress: bool = True, hand=None, motion=None) -> dict[str, ClassResult]:
-    from fsg.primitives import HandConstants, select_primitive
+                   seed: int = 0, progress: bool = True, hand=None, motion=None,
+                   gripper_params=None) -> dict[str, ClassResult]:
+    import pybullet as pb
+    from fsg.primitives import select_primitive
     from fsg.sim.labels import label_to_world, scene_grasps
     from fsg.sim.objects import object_library, objects_by_category
     from fsg.sim.scene import SimWorld
@@ -43,8 +64,11 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
     from .adapters.sim import SimAdapter
     from .sequence import GraspFailed, GraspTarget, MotionConfig, retreat, run_grasp
 
-    hand = hand or HandConstants()
-    motion = motion or MotionConfig()
+    if hand is None or motion is None:
+        from .config import ExecutorConfig
+        cfg = ExecutorConfig()
+        hand = hand or cfg.hand.constants()
+        motion = motion or cfg.motion.motion(cfg.hand.pressure)
     lib = object_library(split)
     results: dict[str, ClassResult] = {}
     total = trials * len(classes)
@@ -53,7 +77,7 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
         from tqdm import tqdm
         bar = tqdm(total=total, desc="hand check", unit="grasp")
     world = SimWorld(seed=seed, sensor="ideal")
-    adapter = SimAdapter(world, arm=arm)
+    adapter = SimAdapter(world, arm=arm, gripper_params=gripper_params)
     adapter.connect()
     adapter.home()
     try:
@@ -68,10 +92,16 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
                     (body,) = world.spawn([spec], rng)
                     frame = world.capture(rng)
                 labels = scene_grasps(frame)
+                with adapter.lock:
+                    _pos, orn = world.object_pose(body)
+                z_axis = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]
+                lying = bool(abs(z_axis[2]) < math.cos(math.radians(45)))
                 idx = np.flatnonzero(labels.body_ids == body)
                 res.trials += 1
                 if len(idx) == 0:
                     res.failures["no label"] = res.failures.get("no label", 0) + 1
+                    res.records.append(TrialRecord(spec.family, spec.shape_id, lying, float("nan"), float("nan"), 0,
+                                                   float("nan"), False, "no label", float("nan")))
                     if bar:
                         bar.update(1)
                     continue
@@ -88,11 +118,15 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
                     reason = str(exc)
                 except AdapterError as exc:
                     reason = f"robot: {exc}"
+                with adapter.lock:
+                    lift = world.object_height_above_table(body) if body in world.object_ids else float("nan")
+                res.records.append(TrialRecord(spec.family, spec.shape_id, lying, h, width, int(choice.primitive),
+                                               float(choice.close_height), ok, reason, lift))
                 try:
                     retreat(adapter, motion)
                 except AdapterError:
                     adapter.disconnect()
-                    adapter = SimAdapter(world, arm=arm)
+                    adapter = SimAdapter(world, arm=arm, gripper_params=gripper_params)
                     adapter.connect()
                 prim = int(choice.primitive)
                 s, n = res.by_primitive.get(prim, (0, 0))
@@ -127,12 +161,34 @@ def format_table(results: dict[str, ClassResult], trials: int, arm: str, split: 
     return "\n".join(lines)
 
 
+def format_by_family(results: dict[str, ClassResult]) -> str:
+    """Per object family (over all classes; an object counts once per class it is drawn for):
+    successes / trials, lying (tumbled) trials, and the failed trials' details."""
+    fam: dict[str, list[TrialRecord]] = {}
+    for r in results.values():
+        for t in r.records:
+            fam.setdefault(t.family, []).append(t)
+    lines = ["| family | success | lying ok | failures (h mm, width mm, primitive, close mm, lift mm: reason) |",
+             "|---|---|---|---|"]
+    for name in sorted(fam):
+        ts = fam[name]
+        ok = sum(t.ok for t in ts)
+        ly = [t for t in ts if t.lying]
+        fails = "; ".join(f"{t.height_m * 1e3:.0f},{t.width_m * 1e3:.0f},p{t.primitive},{t.close_height_m * 1e3:.0f},"
+                          f"{t.max_lift_m * 1e3:.0f}{' lying' if t.lying else ''}: {t.reason}"
+                          for t in ts if not t.ok)
+        lines.append(f"| {name} | {ok}/{len(ts)} | {sum(t.ok for t in ly)}/{len(ly)} | {fails or '-'} |")
+    return "\n".join(lines)
+
+
 def main_hand_check(args) -> int:
     t0 = time.time()
     classes = tuple(args.classes.split(",")) if args.classes else CLASSES
     res = run_hand_check(args.trials, classes, args.split, args.arm, args.seed)
     table = format_table(res, args.trials, args.arm, args.split, time.time() - t0)
     print(table)
+    print()
+    print(format_by_family(res))
     if args.out:
         with open(args.out, "w") as f:
             f.write(table + "\n")

@@ -51,11 +51,17 @@ class SoftGripperParams:
     # along the table it slides under a flat object's rim and lifts it (paper Fig. 4).
     proximal_rest: float = 0.05
     proximal_pressure_curl: float = 0.0
-    distal_rest: float = 0.10
+    distal_rest: float = 0.0
     distal_pressure_curl: float = 0.0
     nail_thickness: float = 0.002  # thin stiff rim on the inner side of each fingertip
     nail_protrusion: float = 0.003  # how far the nail extends beyond the distal segment
+    # nail_angle > 0: the nail is a thin plate of `nail_length` leaning inwards by this angle
+    # (rad, from the finger axis) from the fingertip's inner edge, a scoop / spatula nail: its
+    # tip, pressed on the table, is the lowest point and a thin object's rim rides up its ramp.
+    nail_angle: float = 1.1
+    nail_length: float = 0.008
     pad_friction: float = 1.2
+    pad_spinning_friction: float = 0.002  # torsional friction coefficient (PyBullet multiplies both bodies')
     open_margin: float = 0.02  # opening beyond the planned width when approaching
 
     slider_height: float = 0.008
@@ -73,7 +79,10 @@ class SoftGripperParams:
         """How far (m) each fingertip's inner edge sits inwards of its slide at the rest curl."""
         a1 = self.proximal_rest + self.proximal_pressure_curl * pressure
         a2 = a1 + self.distal_rest + self.distal_pressure_curl * pressure
-        return self.proximal_length * np.sin(a1) + (self.distal_length + self.nail_protrusion) * np.sin(a2)
+        inset = self.proximal_length * np.sin(a1) + (self.distal_length + self.nail_protrusion) * np.sin(a2)
+        if self.nail_angle > 0:
+            inset += self.nail_length * np.sin(self.nail_angle) * np.cos(a2)
+        return inset
 
 
 def _box(size, xyz, rgba=(0.85, 0.85, 0.88, 1.0)):
@@ -92,6 +101,28 @@ def _inertial(mass, size):
             f'<inertia ixx="{ixx:.3e}" ixy="0" ixz="0" iyy="{iyy:.3e}" iyz="0" izz="{izz:.3e}"/></inertial>')
 
 
+def _nail(P: SoftGripperParams, sx: float) -> str:
+    """Visual + collision of the nail on the distal link of the finger on side sx (+1 right)."""
+    t, w = P.finger_thickness, P.finger_width
+    rgba = (0.9, 0.9, 0.9, 1)
+    if P.nail_angle <= 0:  # a straight rim along the inner face, protruding beyond the tip
+        nail = (P.nail_thickness, w, 0.010 + P.nail_protrusion)
+        return _box(nail, (-sx * (t - P.nail_thickness) / 2, 0, P.distal_length + P.nail_protrusion - nail[2] / 2), rgba)
+    L, a = P.nail_length, P.nail_angle
+    # plate axis from the inner edge of the tip, leaning inwards by a; its far end lies
+    # nail_protrusion beyond the distal segment's end
+    tip = np.array([-sx * (t / 2 + L * np.sin(a)), 0.0, P.distal_length + P.nail_protrusion])
+    centre = tip - np.array([-sx * np.sin(a), 0.0, np.cos(a)]) * L / 2
+    size = (P.nail_thickness, w, L)
+    s_ = " ".join(f"{v:.5f}" for v in size)
+    o = " ".join(f"{v:.5f}" for v in centre)
+    rpy = f"0 {-sx * a:.5f} 0"
+    c = " ".join(f"{v:.3f}" for v in rgba)
+    return (f'<visual><origin xyz="{o}" rpy="{rpy}"/><geometry><box size="{s_}"/></geometry>'
+            f'<material name="m{hashlib.md5(c.encode()).hexdigest()[:6]}"><color rgba="{c}"/></material></visual>'
+            f'<collision><origin xyz="{o}" rpy="{rpy}"/><geometry><box size="{s_}"/></geometry></collision>')
+
+
 def gripper_urdf(params: SoftGripperParams = SoftGripperParams()) -> str:
     """URDF text of the soft gripper (see the module docstring for its frame)."""
     P = params
@@ -103,7 +134,6 @@ def gripper_urdf(params: SoftGripperParams = SoftGripperParams()) -> str:
              f'{_box(P.palm_size, (0, 0, pz / 2), (0.25, 0.25, 0.28, 1))}</link>']
     for side, sx in (("left", -1.0), ("right", 1.0)):
         slider = (t, w, P.slider_height)
-        nail = (P.nail_thickness, w, 0.010 + P.nail_protrusion)
         prox = (t, w, P.proximal_length)
         dist = (t, w, P.distal_length)
         # Positive slide = opening (away from the centre); positive bend = inwards.
@@ -125,8 +155,7 @@ def gripper_urdf(params: SoftGripperParams = SoftGripperParams()) -> str:
             f'<dynamics damping="0.01"/></joint>',
             f'<link name="{side}_distal">{_inertial(P.link_mass, dist)}'
             f'{_box(dist, (0, 0, P.distal_length / 2), (0.95, 0.45, 0.2, 1))}'
-            f'{_box(nail, (-sx * (t - P.nail_thickness) / 2, 0, P.distal_length + P.nail_protrusion - nail[2] / 2), (0.9, 0.9, 0.9, 1))}'
-            f'</link>',
+            f'{_nail(P, sx)}</link>',
         ]
     parts.append("</robot>")
     return "".join(parts)
@@ -175,7 +204,8 @@ class SoftGripper:
         self._closing = False
         self._target_half = params.max_opening / 2
         for link in range(-1, p.getNumJoints(self.body, physicsClientId=client)):
-            p.changeDynamics(self.body, link, lateralFriction=params.pad_friction, spinningFriction=0.002,
+            p.changeDynamics(self.body, link, lateralFriction=params.pad_friction,
+                             spinningFriction=params.pad_spinning_friction,
                              rollingFriction=0.0, frictionAnchor=True, physicsClientId=client)
         for j in self.slides:
             p.resetJointState(self.body, j, params.max_opening / 2, physicsClientId=client)
