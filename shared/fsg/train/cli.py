@@ -19,7 +19,7 @@ def _train(args) -> int:
     cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       seed=args.seed, val_fraction=args.val_fraction, patience=args.patience,
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
-                      max_minutes=args.max_minutes)
+                      max_minutes=args.max_minutes, height_loss_weight=args.height_weight)
     summary = train(samples, cfg, args.out)
     import shlex
 
@@ -91,6 +91,7 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--max-minutes", type=float, default=None, help="stop after the epoch that passes this")
     p.add_argument("--no-bf16", action="store_true", help="train in float32 instead of bf16 autocast")
+    p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss")
     p.set_defaults(func=_train)
 
     p = subparsers.add_parser("export", help="fold DO-Conv, export a checkpoint to ONNX, check parity")

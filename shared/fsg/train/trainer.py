@@ -58,6 +58,7 @@ class TrainConfig:
     max_minutes: float | None = None
     width_scale_px: float = WIDTH_SCALE_PX
     height_scale_m: float = HEIGHT_SCALE_M
+    height_loss_weight: float = 1.0  # 1 = plain sum of per-map MSE (paper); >1 trains the H head harder
 
 
 def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.random.Generator | None,
@@ -164,7 +165,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
                 outputs = model(x)
             ls = map_losses(outputs, y, heads, hw)
-            loss = sum(ls.values())
+            loss = sum(v * (cfg.height_loss_weight if k == "height" else 1.0) for k, v in ls.items())
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
