@@ -42,7 +42,7 @@ class HandSettings(BaseModel):
 
     z1: float = -0.004
     h_c: float = 0.015
-    grip_depth: float = 0.025
+    grip_depth: float = 0.035  # primitive 2 closes this far below the top (a lying 6-7 cm bottle at its equator)
     agree_tol: float = 0.015
     min_width: float = 0.003
     max_width: float = 0.10  # the soft gripper opens 0.11 m (a plan width plus 0.02 m margin, clamped)
