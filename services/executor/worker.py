@@ -284,6 +284,10 @@ class Worker:
                                           rule=plan.z_rule) if plan.use_primitives else None
             except GeometryError as exc:
                 reason = f"invalid heights: {exc}"
+            ws = self.config.workspace
+            if choice is not None and not ws.z_min <= choice.close_height <= ws.z_max:
+                reason = (f"heights: closing height {choice.close_height:.3f} m outside the workspace "
+                          f"[{ws.z_min:.3f}, {ws.z_max:.3f}]")
         if reason is not None:
             if self.journal.reject(plan.job_id, reason, plan.model_dump_json()):
                 self._publish_rejection(plan.job_id, reason)
@@ -330,7 +334,11 @@ class Worker:
         if plan.frame is None or plan.frame.frame_id != "world":
             return "frame: frame info missing (the grasp must be in the world frame)"
         g, ws = plan.grasp, cfg.workspace
-        for axis, v in (("x", g.x), ("y", g.y), ("z", g.z)):
+        # With the primitives the closing height comes from the heights (h*, h_m), not from the
+        # depth-derived z (a specular spike may put it below the table): z is checked only for
+        # plain execution, where it decides how deep the hand goes.
+        axes = (("x", g.x), ("y", g.y)) + ((("z", g.z),) if not plan.use_primitives else ())
+        for axis, v in axes:
             lo, hi = getattr(ws, f"{axis}_min"), getattr(ws, f"{axis}_max")
             if not lo <= v <= hi:
                 return f"grasp.{axis}: {v:.3f} m outside the workspace [{lo:.3f}, {hi:.3f}]"
