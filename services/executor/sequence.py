@@ -44,7 +44,7 @@ class MotionConfig:
     basket_xy: tuple[float, float] = (0.0, 0.40)
     basket_clearance: float = 0.10  # object's lowest point above the basket walls' base when released
     settle_s: float = 0.8
-    release_height: float = 0.03  # object's lowest point above the basket floor at release (m)
+    release_height: float = 0.015  # object's lowest point above the basket floor at release (m): placed, not dropped
 
 
 @dataclass(frozen=True)

@@ -48,3 +48,8 @@ def test_hand_check_reports_rates_per_class():
     assert set(res) == {"flat", "opaque"} and all(r.trials == 1 for r in res.values())
     table = format_table(res, 1, "floating", "test", 1.0)
     assert "| flat |" in table and "| opaque |" in table
+    recs = [t for r in res.values() for t in r.records]
+    assert len(recs) == 2 and all(t.family and t.primitive in (0, 1, 2) for t in recs)
+    from fsg_executor.handcheck import format_by_family
+    fam = format_by_family(res)
+    assert all(f"| {t.family} |" in fam for t in recs)

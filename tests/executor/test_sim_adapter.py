@@ -108,3 +108,28 @@ def test_floating_hand_lifts_a_flat_object_with_primitive_1():
         run_grasp(a, GraspTarget(0.0, 0.0, 0.0, spec.dims[0] + 0.01), choice, MotionConfig(hold_s=0.5),
                   lambda *x, **k: None)
         assert w.is_in_basket(b)
+
+
+def test_scoop_nails_pick_thin_coins_off_the_table():
+    """Both test coins (1.5-1.6 mm thick, 5-8 g): the scoop nails, pressed on the
+    table, slide under the rim (before the scoop nails about 40% of the coin labels failed)."""
+    from fsg.primitives import select_primitive
+    from fsg.sim.scene import SimWorld
+    from fsg.sim.soft_gripper import SoftGripperParams
+    from fsg_executor.adapters.sim import SimAdapter
+    from fsg_executor.sequence import GraspTarget, MotionConfig, run_grasp
+    P = SoftGripperParams()
+    assert P.nail_angle > 0 and P.tip_inset() > P.nail_length * 0.5  # the nail tips lean inwards
+    with SimWorld(seed=0, sensor="ideal") as w:
+        a = SimAdapter(w, arm="floating")
+        a.connect()
+        for index in (0, 1):
+            for yaw in (0.0, 0.4):
+                w.remove_all()
+                spec = family_spec("coin", index=index)
+                b = place(w, spec, 0.05, -0.05)
+                h = w.object_top_height(b)
+                run_grasp(a, GraspTarget(0.05, -0.05, yaw, spec.dims[0] + 0.016), select_primitive(h, h),
+                          MotionConfig(hold_s=0.5), lambda *x, **k: None)
+                assert w.is_in_basket(b), (spec.shape_id, yaw)
+                a.gripper_open()
