@@ -3,7 +3,9 @@
 #   curl localhost:8000/readyz ; fsg status --follow --connect tcp/localhost:7447
 services:
   zenoh:
-    image: eclipse/zenoh:1.1.0
+    # keep the router's release in step with the eclipse-zenoh Python package (pyproject: 1.x)
+    image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}
+    init: true
     command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
     ports: ["7447:7447"]
     restart: unless-stopped
