@@ -10,6 +10,9 @@ bend instead of blocking the arm) and adaptation to the object with a bounded fo
   low-force position control towards a rest curl that grows with pressure (the pneumatic
   finger bends inwards), yielding when a contact torque exceeds `joint_torque`.
 - high-friction finger pads (silicone, mu about 1.2), light links (tens of grams).
+- a scoop nail per fingertip: a thin plate leaning inwards from the tip's inner edge (the paper's
+  fingernails); pressed on the table its tip is the finger's lowest point and a thin object's rim
+  (a 1.5 mm coin) rides up its ramp when the fingers close.
 
 Gripper frame (= the frame mounted on the UR5 `tool0`): origin at the palm's flange face,
 +z from the flange towards the fingertips, +x the closing axis (right finger at +x). The TCP is
@@ -46,14 +49,15 @@ class SoftGripperParams:
     joint_torque: float = 0.5  # yield torque of the finger's spring joints
     joint_gain: float = 0.25  # position gain of the spring joints (stiffness)
     # Rest angles (rad, + inwards) of the spring joints at pressure 0 and their change at
-    # pressure 1: the fingers curl inwards ("\\ /"), so pressed on the table they bend further
-    # in, and the thin nail on the inner side of each fingertip is their lowest point: closing
-    # along the table it slides under a flat object's rim and lifts it (paper Fig. 4).
+    # pressure 1: the proximal joints lean the fingers slightly inwards ("\\ /"), so pressed on
+    # the table they bend further in, and the nail at each fingertip is their lowest point:
+    # closing along the table it slides under a flat object's rim and lifts it (paper Fig. 4).
+    # (A distal curl of 0.10 rad made the nail corner the first contact on every object.)
     proximal_rest: float = 0.05
     proximal_pressure_curl: float = 0.0
     distal_rest: float = 0.0
     distal_pressure_curl: float = 0.0
-    nail_thickness: float = 0.002  # thin stiff rim on the inner side of each fingertip
+    nail_thickness: float = 0.002  # thin stiff nail plate at each fingertip
     nail_protrusion: float = 0.003  # how far the nail extends beyond the distal segment
     # nail_angle > 0: the nail is a thin plate of `nail_length` leaning inwards by this angle
     # (rad, from the finger axis) from the fingertip's inner edge, a scoop / spatula nail: its
