@@ -61,7 +61,7 @@ class HandConstants:
 
     z1: float = -0.004
     h_c: float = 0.015
-    grip_depth: float = 0.025
+    grip_depth: float = 0.035
     agree_tol: float = 0.015
 
     def __post_init__(self):
