@@ -69,3 +69,20 @@ def test_markdown_and_json(tmp_path):
     p = write_json(tmp_path / "x" / "r.json", {"success_rate": 0.5})
     d = json.loads(p.read_text())
     assert d["success_rate"] == 0.5 and d["machine"]["cores"] >= 1
+
+
+def test_merge_refuses_different_seeds_and_combines_methods(tmp_path):
+    from fsg.bench.grasp_bench import merge
+
+    def run(seed, method):
+        p = tmp_path / f"{method}-{seed}.json"
+        p.write_text(json.dumps({"seed": seed, "trials_per_object": 5, "objects": 24,
+                                 "methods": {method: summarise(_records())}}))
+        return str(p)
+
+    res = merge([run(0, "FSG"), run(0, "Depth-based GG-CNN2")], str(tmp_path / "out"))
+    assert set(res) == {"FSG", "Depth-based GG-CNN2"}
+    text = (tmp_path / "out" / "grasp_bench.md").read_text()
+    assert "| FSG | 4 | 2 | 50 |" in text and "slipped" in text
+    with pytest.raises(ValueError, match="differ"):
+        merge([run(0, "FSG"), run(1, "FSG")], str(tmp_path / "out2"))

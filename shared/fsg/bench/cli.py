@@ -29,6 +29,11 @@ def register(sub) -> None:
     g.add_argument("--ablations", action="store_true", help="also run the ablations")
     g.set_defaults(func=_grasp)
 
+    r = bs.add_parser("report", help="merge grasp-bench JSON files of one seed into one Table I")
+    r.add_argument("inputs", nargs="+", help="grasp_bench.json files")
+    r.add_argument("--out", default="bench-results")
+    r.set_defaults(func=lambda args: grasp_bench_merge(args))
+
     h = bs.add_parser("height", help="Table II: height prediction error at the top grasp")
     common(h, "bench-results/height_bench.json")
     h.add_argument("--trials", type=int, default=FULL["height_trials"])
@@ -65,6 +70,13 @@ def _grasp(args) -> int:
     if args.ablations:
         methods += [m for m in grasp_bench.ABLATIONS if m not in methods]
     grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models)
+    return 0
+
+
+def grasp_bench_merge(args) -> int:
+    from . import grasp_bench
+
+    grasp_bench.merge(args.inputs, args.out)
     return 0
 
 

@@ -10,7 +10,6 @@ the paper. Same seed, same trial scenes for every method.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -216,7 +215,7 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
         for c in cells.values():
             c.close()
     md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \
-        + table_categories(results) + "\n"
+        + table_categories(results) + "\n\n## Failure reasons\n\n" + table_reasons(results) + "\n"
     print(md, flush=True)
     (out / "grasp_bench.md").write_text(md)
     plot(results, out / "grasp_bench.png")
@@ -229,5 +228,29 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
     return data
 
 
-def _nan_to_none(x):
-    return None if x is None or (isinstance(x, float) and math.isnan(x)) else x
+def merge(json_paths: list[str], out_dir: str) -> dict:
+    """Combine grasp-bench JSON files (e.g. methods run in parallel processes on the same seed)
+    into one Table I, category table and plot; refuses runs of different seeds or trial counts."""
+    import json
+
+    runs = [json.loads(Path(p).read_text()) for p in json_paths]
+    keys = {(r["seed"], r["trials_per_object"], r["objects"]) for r in runs}
+    if len(keys) != 1:
+        raise ValueError(f"runs differ in (seed, trials per object, objects): {sorted(keys)}")
+    results = {m: s for r in runs for m, s in r["methods"].items()}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \
+        + table_categories(results) + "\n\n## Failure reasons\n\n" + table_reasons(results) + "\n"
+    (out / "grasp_bench.md").write_text(md)
+    plot(results, out / "grasp_bench.png")
+    print(md, flush=True)
+    return results
+
+
+def table_reasons(results: dict[str, dict], top: int = 4) -> str:
+    rows = []
+    for m, s in results.items():
+        for reason, n in list(s["failure_reasons"].items())[:top]:
+            rows.append([m, n, reason[:90]])
+    return markdown_table(["Method", "Failures", "Reason"], rows)
