@@ -84,7 +84,14 @@ def test_move_linear_uses_async_movel_and_reaches_the_pose(ur):
 
 def test_stop_from_another_thread_interrupts_with_stopL(ur):
     ur.robot.time_scale = 1.0  # a 0.5 m move at 0.25 m/s takes 2 s
-    threading.Timer(0.1, ur.stop).start()
+
+    def stop_once_moving():  # stop mid-motion, however slowly this machine starts the move
+        while not any(c[0] == "moveL" for c in ur.robot.calls):
+            time.sleep(0.005)
+        time.sleep(0.05)
+        ur.stop()
+
+    threading.Thread(target=stop_once_moving, daemon=True).start()
     t0 = time.monotonic()
     with pytest.raises(MotionInterrupted):
         ur.move_linear(TcpPose(0.0, 0.0, 0.25, 0.0), 0.25)
