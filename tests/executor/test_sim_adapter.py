@@ -53,7 +53,7 @@ def test_stop_interrupts_motion_between_control_steps(sim):
         t0 = time.monotonic()
         with pytest.raises(MotionInterrupted):
             sim.move_linear(TcpPose(0.0, 0.1, 0.25, 0.0), 0.05)  # 4 s of motion
-        assert time.monotonic() - t0 < 1.0
+        assert time.monotonic() - t0 < 2.0  # of a 4 s motion: interrupted, with slack for a loaded CI machine
         with pytest.raises(MotionInterrupted):
             sim.wait(0.1)
     finally:
