@@ -11,8 +11,8 @@ PY=${PY:-.venv/bin/python}
 TRAIN_SCENES=${TRAIN_SCENES:-2000}
 TEST_SCENES=${TEST_SCENES:-500}
 EPOCHS=${EPOCHS:-40}
-FSG_MAX_MIN=${FSG_MAX_MIN:-14}
-BASE_MAX_MIN=${BASE_MAX_MIN:-8}
+FSG_MAX_MIN=${FSG_MAX_MIN:-25}
+BASE_MAX_MIN=${BASE_MAX_MIN:-13}
 export OMP_NUM_THREADS=2
 
 if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_train ]]; then
@@ -24,14 +24,23 @@ if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_test ]]; then
   touch data/READY_test
 fi
 
-mkdir -p runs/cache models
+mkdir -p runs/cache models runs/make
 rm -f runs/cache/train.pkl runs/cache/test.pkl  # pre-processed crops of THIS data, rebuilt once
+# The shipped run: every model Adam lr 1e-3, batch 32, seed 0, patience 8, bf16 autocast; FSG with the
+# height loss weighted 10 (plain MSE leaves the H head untrained in the time budget), 25 min on 2
+# threads; the smaller baselines 13 min on 1 thread each (trained side by side). 3e-3 killed every
+# ReLU of FSG (constant output). Each run stops at its time cap or by early stopping.
+train() {  # name threads minutes [extra args]
+  local name=$1 threads=$2 minutes=$3; shift 3
+  OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train --out "runs/make/$name" \
+      --lr 1e-3 --max-minutes "$minutes" --epochs "$EPOCHS" --patience 8 --threads "$threads" \
+      --cache runs/cache/train.pkl "$@"
+}
+train fsg 2 "$FSG_MAX_MIN" --height-weight 10
+train ggcnn2-rgbd 1 "$BASE_MAX_MIN" & train ggcnn2-depth 1 "$BASE_MAX_MIN"; wait
 for name in fsg ggcnn2-rgbd ggcnn2-depth; do
-  cap=$BASE_MAX_MIN; lr=3e-3
-  [[ $name == fsg ]] && { cap=$FSG_MAX_MIN; lr=1e-3; }  # 3e-3 killed every ReLU of FSG (constant output)
-  $PY -m fsg.cli release --model "$name" --train data/train --test data/test --lr "$lr" \
-      --models models --runs runs --epochs "$EPOCHS" --max-minutes "$cap" --threads 2 \
-      --train-cache runs/cache/train.pkl --test-cache runs/cache/test.pkl
+  $PY -m fsg.cli release --model "$name" --train data/train --test data/test --models models --runs runs/make \
+      --skip-train --threads 2 --test-cache runs/cache/test.pkl
 done
 $PY -m fsg.train.report models > docs/model-results.md
 echo "models written to models/; results table in docs/model-results.md"
