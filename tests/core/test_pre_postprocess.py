@@ -179,3 +179,16 @@ def test_spatial_filter_matches_sequential_definition():
         y = y.T if t else y
     ref = np.where(valid, y, 0)
     assert np.allclose(spatial_filter(d), ref, atol=1e-6)
+
+
+def test_noisy_plateau_gives_its_centre_not_a_rim_peak():
+    """A quality plateau over an object (as the networks predict) with a slightly higher bump near
+    its rim: the grasp is the plateau's geometric centre (CCL of the maxima), not the bump."""
+    rng = np.random.default_rng(0)
+    vv, uu = np.mgrid[0:200, 0:200]
+    disc = ((uu - 100) ** 2 + (vv - 90) ** 2) < 30 ** 2
+    q = np.where(disc, 0.8, 0.0).astype(np.float32) + rng.normal(0, 0.02, (200, 200)).astype(np.float32)
+    q[disc & (((uu - 125) ** 2 + (vv - 90) ** 2) < 4 ** 2)] = 0.9  # rim bump
+    z = np.zeros_like(q)
+    g = detect_grasps(GraspMaps(q, z, z + 30, None, z + 1, z), top_k=1)[0].grasp
+    assert abs(g.x - 100) < 4 and abs(g.y - 90) < 4
