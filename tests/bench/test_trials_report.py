@@ -48,6 +48,8 @@ def test_summarise_counts_each_category():
     assert s["by_category"]["flat"]["success_rate"] == 0.0
     assert "specular" not in s["by_category"]
     assert s["failure_reasons"] == {"slipped": 2}
+    assert summarise([{**_records()[1], "reason": "grasp.width_m: 121.6 mm outside"}])["failure_reasons"] == {
+        "grasp.width_m: # mm outside": 1}
     assert s["inference_ms_mean"] == pytest.approx(10.5)
 
 

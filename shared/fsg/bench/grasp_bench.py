@@ -237,7 +237,8 @@ def merge(json_paths: list[str], out_dir: str) -> dict:
     keys = {(r["seed"], r["trials_per_object"], r["objects"]) for r in runs}
     if len(keys) != 1:
         raise ValueError(f"runs differ in (seed, trials per object, objects): {sorted(keys)}")
-    results = {m: s for r in runs for m, s in r["methods"].items()}
+    results = {m: (summarise(r["records"][m]) if m in r.get("records", {}) else s)
+               for r in runs for m, s in r["methods"].items()}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \

@@ -6,6 +6,7 @@ method never changes which scenes the others see.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,11 @@ def make_trials(specs, trials_per_object: int, seed: int, objects: list[str] | N
     return out
 
 
+def reason_kind(reason: str) -> str:
+    """A failure reason without its numbers, so that failures of one kind count together."""
+    return re.sub(r"-?\d+(\.\d+)?", "#", reason or "unknown")
+
+
 def summarise(records: list[dict]) -> dict:
     """Totals and success by category (an object counts in each of its categories)."""
     n = len(records)
@@ -51,7 +57,8 @@ def summarise(records: list[dict]) -> dict:
     reasons: dict[str, int] = {}
     for r in records:
         if not r["success"]:
-            reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+            key = reason_kind(r["reason"])
+            reasons[key] = reasons.get(key, 0) + 1
     times = [r["inference_ms"] for r in records if r.get("inference_ms") is not None]
     return {"trials": n, "successes": ok, "failures": n - ok, "success_rate": ok / n if n else 0.0,
             "by_category": by_cat, "failure_reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
