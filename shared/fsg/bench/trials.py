@@ -41,7 +41,7 @@ def make_trials(specs, trials_per_object: int, seed: int, objects: list[str] | N
 
 def reason_kind(reason: str) -> str:
     """A failure reason without its numbers, so that failures of one kind count together."""
-    return re.sub(r"-?\d+(\.\d+)?", "#", reason or "unknown")
+    return re.sub(r"-?\d+\.\d+", "#", reason or "unknown")  # measured values, not "10 cm"
 
 
 def summarise(records: list[dict]) -> dict:
