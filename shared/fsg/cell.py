@@ -53,9 +53,6 @@ def _wait_http(url: str, timeout: float) -> None:
 def run(args) -> int:
     from fsg_executor.client import ExecutorClient
 
-    from .geometry import CameraIntrinsics, PinholeCamera, TablePlane
-    from .grasp_client import GraspClient
-
     endpoint = f"tcp/127.0.0.1:{args.zenoh_port}"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -67,37 +64,17 @@ def run(args) -> int:
         procs.append(subprocess.Popen([py, "-m", "fsg.cli", "executor", "run", "--adapter", "sim", "--cell", args.cell,
                                        "--listen", endpoint, "--journal", str(out / "journal.sqlite"),
                                        "--seed", str(args.seed)], env=env))
-        procs.append(subprocess.Popen([py, "-m", "fsg.cli", "serve", "--host", args.host, "--port", str(args.port),
-                                       "--models", args.models], env=env))
         url = f"http://{args.host}:{args.port}"
-        _wait_http(url + "/readyz", 180)
-        print(f"cell {args.cell} up: service {url} (docs {url}/docs, metrics {url}/metrics), Zenoh {endpoint}",
-              flush=True)
-        with ExecutorClient(args.cell, connect=[endpoint]) as zc, GraspClient(url) as http:
+        with ExecutorClient(args.cell, connect=[endpoint]) as zc:
+            # The executor listens first, so the service's Zenoh session connects at once (a plan put
+            # before the peers are linked would be lost).
             ex_id = zc.wait_for_executor(timeout=120)
-            for i in range(args.rounds):
-                fam = DEMO_FAMILIES[i % len(DEMO_FAMILIES)]
-                objs = zc.reset_scene(ex_id, [fam], seed=args.seed + i)
-                frame = zc.capture("sim0")
-                k = frame.intrinsics
-                cam = PinholeCamera(CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width, k.height, k.depth_scale),
-                                    frame.T_world_camera)
-                plane = TablePlane.from_coefficients(frame.table_plane) if frame.table_plane else None
-                ans = http.grasp(frame.rgb, frame.depth_m(), cam, plane, model=args.model, top_k=3,
-                                 execute=True, overlay=True)
-                if ans.get("overlay_png_base64"):
-                    (out / f"round{i}.png").write_bytes(base64.b64decode(ans["overlay_png_base64"]))
-                top = ans["grasps"][0]
-                print(f"round {i}: {objs[0]['shape_id']} -> grasp q={top['quality']:.2f} "
-                      f"h*={1000 * (top['height']['predicted_m'] or 0):.0f} mm primitive {top['primitive']['name']}, "
-                      f"job {ans['job_id']}", flush=True)
-                f = zc.follow(ans["job_id"], on_event=lambda e: print(f"  {e.seq:2d} {e.state.value}"
-                                                                      f"{' - ' + e.reason if e.reason else ''}",
-                                                                      flush=True))
-                try:
-                    f.wait_final(180)
-                finally:
-                    f.close()
+            procs.append(subprocess.Popen([py, "-m", "fsg.cli", "serve", "--host", args.host, "--port",
+                                           str(args.port), "--models", args.models], env=env))
+            _wait_http(url + "/readyz", 180)
+            print(f"cell {args.cell} up: service {url} (docs {url}/docs, metrics {url}/metrics), Zenoh {endpoint}",
+                  flush=True)
+            _demo(args, zc, ex_id, url, out)
         if args.exit:
             return 0
         print("cell running; Ctrl-C to stop", flush=True)
@@ -115,3 +92,37 @@ def run(args) -> int:
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def _demo(args, zc, ex_id: str, url: str, out: Path) -> None:
+    """`--rounds` times: drop an object, capture, POST /grasp execute=true, follow the job."""
+    from .geometry import CameraIntrinsics, PinholeCamera, TablePlane
+    from .grasp_client import GraspClient
+
+    with GraspClient(url) as http:
+        for i in range(args.rounds):
+            fam = DEMO_FAMILIES[i % len(DEMO_FAMILIES)]
+            objs = zc.reset_scene(ex_id, [fam], seed=args.seed + i)
+            frame = zc.capture("sim0")
+            k = frame.intrinsics
+            cam = PinholeCamera(CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width, k.height, k.depth_scale),
+                                frame.T_world_camera)
+            plane = TablePlane.from_coefficients(frame.table_plane) if frame.table_plane else None
+            ans = http.grasp(frame.rgb, frame.depth_m(), cam, plane, model=args.model, top_k=3,
+                             execute=True, overlay=True)
+            if ans.get("overlay_png_base64"):
+                (out / f"round{i}.png").write_bytes(base64.b64decode(ans["overlay_png_base64"]))
+            top = ans["grasps"][0]
+            print(f"round {i}: {objs[0]['shape_id']} -> grasp q={top['quality']:.2f} "
+                  f"h*={1000 * (top['height']['predicted_m'] or 0):.0f} mm primitive {top['primitive']['name']}, "
+                  f"job {ans['job_id']}", flush=True)
+            if ans["job_id"] is None:
+                print("  no plan: the top grasp has no world pose", flush=True)
+                continue
+            f = zc.follow(ans["job_id"], on_event=lambda e: print(f"  {e.seq:2d} {e.state.value}"
+                                                                  f"{' - ' + e.reason if e.reason else ''}",
+                                                                  flush=True))
+            try:
+                f.wait_final(180)
+            finally:
+                f.close()

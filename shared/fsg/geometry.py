@@ -467,21 +467,21 @@ def fit_table_plane(depth, intrinsics: CameraIntrinsics, *, threshold: float = 0
         sel = rng.choice(len(vv), max_points, replace=False)
         vv, uu = vv[sel], uu[sel]
     pts = cam.deproject(uu, vv, d[vv, uu])
-    best_inliers, best_count = None, -1
-    for _ in range(iterations):
-        tri = pts[rng.choice(len(pts), 3, replace=False)]
-        n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
-        norm = np.linalg.norm(n)
-        if norm < 1e-12:
-            continue
-        n /= norm
-        off = -float(n @ tri[0])
-        inl = np.abs(pts @ n + off) < threshold
-        c = int(inl.sum())
-        if c > best_count:
-            best_count, best_inliers = c, inl
-    if best_inliers is None or best_count < 3:
+    # All hypotheses at once: (iterations, 3) normals against (3, N) points.
+    tri = pts[rng.integers(0, len(pts), size=(iterations, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norms = np.linalg.norm(normals, axis=1)
+    ok = norms > 1e-12
+    if not ok.any():
         raise GeometryError("plane fit failed: no non-degenerate sample")
+    normals = normals[ok] / norms[ok, None]
+    offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
+    counts = (np.abs(normals @ pts.T + offsets[:, None]) < threshold).sum(axis=1)
+    best = int(np.argmax(counts))
+    best_count = int(counts[best])
+    if best_count < 3:
+        raise GeometryError("plane fit failed: no plane with enough inliers")
+    best_inliers = np.abs(pts @ normals[best] + offsets[best]) < threshold
     # Least-squares refinement (SVD) on the inliers, twice with re-selected inliers.
     inl = best_inliers
     for _ in range(2):

@@ -201,15 +201,18 @@ def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None
     norm = spec.get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
     clip = float(norm.get("depth_clip", 1.0))
     d = np.asarray(depth, dtype=np.float32)
-    dn = np.clip(d - d.mean(), -clip, clip)
+    dn = np.clip(d - np.float32(d.mean()), -clip, clip).astype(np.float32, copy=False)
     planes = {"depth": dn}
     if any(c in ("r", "g", "b") for c in channels):
         if rgb is None:
             raise PreprocessError("this model needs an RGB image", "rgb")
-        c = np.asarray(rgb, dtype=np.float32) / 255.0
-        c -= c.mean()
-        planes.update(r=c[..., 0], g=c[..., 1], b=c[..., 2])
-    return np.stack([planes[name] for name in channels], axis=0).astype(np.float32)
+        c = np.asarray(rgb)
+        mean = float(c.mean(dtype=np.float64)) / 255.0
+        planar = np.moveaxis(c, -1, 0).astype(np.float32)  # (3, S, S), one copy
+        planar *= np.float32(1.0 / 255.0)
+        planar -= np.float32(mean)
+        planes.update(r=planar[0], g=planar[1], b=planar[2])
+    return np.stack([planes[name] for name in channels], axis=0)
 
 
 # ----------------------------------------------------------------------------- whole pipeline
