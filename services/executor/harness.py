@@ -9,9 +9,10 @@ of the world so it never races the worker's stepping.
 from __future__ import annotations
 
 import contextlib
-import socket
 import tempfile
 from pathlib import Path
+
+from fsg.net import free_port
 
 from .adapters.sim import SimAdapter
 from .client import ExecutorClient
@@ -19,18 +20,12 @@ from .config import ExecutorConfig, ZenohSettings
 from .worker import Worker
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class InProcessExecutor:
     def __init__(self, world, cell: str = "bench", executor_id: str = "bench", journal_dir: str | None = None,
                  **config_overrides):
         self._tmp = tempfile.TemporaryDirectory(prefix="fsg-exec-") if journal_dir is None else None
         jdir = Path(journal_dir or self._tmp.name)
-        endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.config = ExecutorConfig(cell=cell, executor_id=executor_id, journal_path=jdir / "journal.sqlite",
                                      zenoh=ZenohSettings(mode="peer", listen=[endpoint]), **config_overrides)
         self.adapter = SimAdapter(world=world)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -22,14 +21,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from fsg.net import free_port
 
 TARGET_RATIO = 1.2
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def synthetic_frame(seed: int = 0, h: int = 480, w: int = 640):
@@ -150,7 +146,7 @@ class ServiceProcess:
     """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
 
     def __init__(self, models_dir: Path, model: str, threads: int, workers: int, queue: int):
-        self.port = _free_port()
+        self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model,
                "FSG_INTRA_OP_THREADS": str(threads), "FSG_WORKERS": str(workers), "FSG_QUEUE_SIZE": str(queue),

@@ -1,21 +1,16 @@
 """End to end: `fsg cell` starts the executor and the service as processes, and its demo runs
 capture (Zenoh camera queryable) -> POST /grasp execute=true -> plan on Zenoh -> final status."""
 
-import socket
 import subprocess
 import sys
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from fsg.net import free_port
 
 
 def test_cell_demo_runs_the_whole_loop(random_models, tmp_path):
     out = tmp_path / "demo"
     cmd = [sys.executable, "-m", "fsg.cli", "cell", "--rounds", "1", "--exit", "--models", str(random_models),
-           "--port", str(_free_port()), "--zenoh-port", str(_free_port()), "--out", str(out)]
+           "--port", str(free_port()), "--zenoh-port", str(free_port()), "--out", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "round 0:" in r.stdout

@@ -5,20 +5,14 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import uuid
 
 import pytest
+from fsg.net import free_port
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def family_spec(family: str, split: str = "test", index: int = 0):

@@ -7,7 +7,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import socket
 import threading
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ import cv2
 import httpx
 import numpy as np
 import pytest
+from fsg.net import free_port
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -26,10 +26,6 @@ D435 = {"fx": 609.7, "fy": 608.6, "cx": 324.0, "cy": 227.5, "depth_scale": 0.001
 T_WORLD_CAMERA = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 1.0], [0, 0, 0, 1]]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def write_card(models_dir: Path, name: str, version: str = "random-test") -> None:

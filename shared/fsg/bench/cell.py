@@ -6,15 +6,10 @@ plans and follows their status. Nothing is mocked; only the process boundary is 
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from ..net import free_port
 
 
 class ServiceThread:
