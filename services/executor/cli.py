@@ -35,6 +35,7 @@ def register(subparsers) -> None:
     run.add_argument("--seed", type=int, default=None, help="sim: world seed")
     run.add_argument("--sensor", choices=["fuzzy", "ideal"], default=None, help="sim: depth sensor model")
     run.add_argument("--camera-id", default=None, help="sim: id of the served camera (default sim0)")
+    run.add_argument("--gui", action="store_true", default=None, help="sim: show the PyBullet GUI (needs a display)")
     run.add_argument("--hold-s", type=float, default=None, help="hold time after lifting (s, default 2)")
     run.add_argument("--ur-host", default=None, help="ur-rtde: robot or URSim address")
     run.set_defaults(func=_cmd_run)
@@ -83,7 +84,7 @@ def build_config(args):
     if getattr(args, "multicast_scouting", None):
         z.multicast_scouting = True
     sim = cfg.sim.model_copy()
-    for attr in ("scene", "seed", "sensor", "camera_id"):
+    for attr in ("scene", "seed", "sensor", "camera_id", "gui"):
         v = getattr(args, attr, None)
         if v is not None:
             setattr(sim, attr, v)
@@ -103,8 +104,14 @@ def build_adapter(cfg):
 
         from .adapters.sim import SimAdapter
         from .worker import reset_scene
-        world = SimWorld(seed=cfg.sim.seed, sensor=cfg.sim.sensor)
-        adapter = SimAdapter(world, camera_id=cfg.sim.camera_id, realtime=cfg.sim.realtime)
+        client = None
+        if cfg.sim.gui:
+            import pybullet as pb
+            client = pb.connect(pb.GUI)
+            if client < 0:
+                raise RuntimeError("sim.gui: cannot open the PyBullet GUI (no display?); run headless without --gui")
+        world = SimWorld(seed=cfg.sim.seed, sensor=cfg.sim.sensor, client=client)
+        adapter = SimAdapter(world, camera_id=cfg.sim.camera_id, realtime=cfg.sim.realtime or cfg.sim.gui)
         adapter._own_world = True
         families = [f for f in cfg.sim.scene.split(",") if f]
         if families:

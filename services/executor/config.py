@@ -45,7 +45,10 @@ class HandSettings(BaseModel):
     grip_depth: float = 0.035  # primitive 2 closes this far below the top (a lying 6-7 cm bottle at its equator)
     agree_tol: float = 0.015
     min_width: float = 0.003
-    max_width: float = 0.10  # the soft gripper opens 0.11 m (a plan width plus 0.02 m margin, clamped)
+    # A plan width is the object's extent plus an 8 mm finger margin each side (fsg.sim.labels).
+    # The soft gripper opens to the plan width + 0.02 m, saturated at its 0.11 m gap, so a plan is
+    # refused only when the object inside it (width - 0.016 m) could not pass the open fingers.
+    max_width: float = 0.125
     pressure: float = Field(1.0, gt=0, le=1)
 
     def constants(self) -> HandConstants:
@@ -97,6 +100,7 @@ class SimSettings(BaseModel):
     scene: str = ""
     split: Literal["train", "test"] = "test"
     realtime: bool = False
+    gui: bool = False  # open the PyBullet GUI (needs a display; implies realtime pacing)
 
 
 class URSettings(BaseModel):

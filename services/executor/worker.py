@@ -233,7 +233,14 @@ class Worker:
         return ExecutorState(executor_id=self.config.executor_id, adapter=self.adapter.name, state=label,
                              current_job=cur.plan.job_id if cur else None, queue_length=n,
                              queue_capacity=self.config.queue_capacity, last_job=self.last_job,
-                             last_state=self.last_state, safety=safety)
+                             last_state=self.last_state, safety=safety,
+                             objects_on_table=self._objects_on_table())
+
+    def _objects_on_table(self) -> int | None:
+        try:
+            return self.adapter.objects_on_table()
+        except Exception:  # noqa: BLE001 - a state query must answer
+            return None
 
     def _on_state_query(self, query) -> None:
         query.reply(query.key_expr, dumps(self.snapshot()))
@@ -404,6 +411,10 @@ class Worker:
 
         g = plan.grasp
         target = GraspTarget(g.x, g.y, g.yaw_rad, g.width_m)
+        def with_object(d: dict | None = None) -> dict:
+            info = self.adapter.target_info()
+            return {**(d or {}), **({"object": info} if info else {})}
+
         try:
             detail = run_grasp(self.adapter, target, choice, self.motion, report)
             self.adapter.home()
@@ -417,7 +428,7 @@ class Worker:
             return
         except GraspFailed as exc:
             self._recover_arm()
-            self._publish(jid, JobState.FAILED, reason=str(exc))
+            self._publish(jid, JobState.FAILED, reason=str(exc), detail=with_object())
             return
         except SafetyStop as exc:
             self._publish(jid, JobState.FAILED, reason=f"safety: {exc}")
@@ -429,7 +440,7 @@ class Worker:
         if job.cancel_reason is not None:  # cancel arrived after the last motion
             self._publish(jid, JobState.CANCELLED, reason=job.cancel_reason + " (after completion)")
             return
-        self._publish(jid, JobState.SUCCEEDED, detail=detail)
+        self._publish(jid, JobState.SUCCEEDED, detail=with_object(detail))
 
     def _recover_arm(self) -> None:
         try:

@@ -20,7 +20,7 @@ COMMAND_MODULES = [
     "fsg_inference.cli",  # fsg serve
     "fsg_executor.cli",  # fsg executor run / fsg status
     "fsg.bench.cli",  # fsg bench ...
-    "fsg.cell",  # fsg cell (make run)
+    "fsg.cell",  # fsg demo / fsg cell (make run)
 ]
 
 
@@ -41,7 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+    import os
+
+    level = "DEBUG" if args.verbose else os.environ.get("FSG_LOG_LEVEL", "INFO").upper()
+    logging.basicConfig(level=getattr(logging, level, logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     handler = getattr(args, "func", None)
     if handler is None:

@@ -298,6 +298,7 @@ class ExecutorState(Message):
     last_job: str | None = None
     last_state: JobState | None = None
     safety: str = "normal"
+    objects_on_table: int | None = None  # simulation only: objects left in the drop area
 
 
 def dumps(msg: BaseModel) -> bytes:

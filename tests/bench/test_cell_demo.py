@@ -1,21 +1,84 @@
-"""End to end: `fsg cell` starts the executor and the service as processes, and its demo runs
-capture (Zenoh camera queryable) -> POST /grasp execute=true -> plan on Zenoh -> final status."""
+"""End to end: `fsg demo` (make run) starts the executor and the service as processes and runs the
+pick loop: capture (Zenoh camera queryable) -> POST /grasp execute=true -> plan on Zenoh -> final
+status, until the table is clear or 3 attempts in a row failed. Shipped models, headless PyBullet."""
 
+import os
+import re
 import subprocess
 import sys
+import time
 
+import httpx
+import pytest
 from fsg.net import free_port
 
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+PICK = re.compile(r"^pick (\d+): (\w+) \((\S+)\), primitive (\w+): (picked|failed .*)$")
+SUMMARY = re.compile(r"^summary: picked (\d+)/(\d+) objects in (\d+) attempts")
 
-def test_cell_demo_runs_the_whole_loop(random_models, tmp_path):
+
+def _check_loop(stdout: str, objects: int) -> list[re.Match]:
+    picks = [m for m in map(PICK.match, stdout.splitlines()) if m]
+    summary = [m for m in map(SUMMARY.match, stdout.splitlines()) if m]
+    assert len(summary) == 1, stdout[-3000:]
+    picked, n, attempts = map(int, summary[0].groups())
+    assert n == objects and attempts >= 1
+    # every executed attempt printed its object class, primitive and result; the count adds up
+    assert len(picks) <= attempts and sum(m.group(5) == "picked" for m in picks) == picked
+    assert all(m.group(4) in ("flat_small", "normal") for m in picks)
+    return picks
+
+
+def test_demo_picks_three_objects_headless(tmp_path):
     out = tmp_path / "demo"
-    cmd = [sys.executable, "-m", "fsg.cli", "cell", "--rounds", "1", "--exit", "--models", str(random_models),
-           "--port", str(free_port()), "--zenoh-port", str(free_port()), "--out", str(out)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "round 0:" in r.stdout
-    # the job reached exactly one final state, printed by the status follower
-    finals = [ln for ln in r.stdout.splitlines() if ln.strip().split(" ")[-1:] and
-              any(s in ln for s in (" succeeded", " failed", " cancelled"))]
-    assert finals, r.stdout
-    assert (out / "round0.png").stat().st_size > 1000  # the grasp overlay
+    cmd = [sys.executable, "-m", "fsg.cli", "demo", "--objects", "3", "--exit", "--models",
+           os.path.join(REPO, "models"), "--port", str(free_port()), "--zenoh-port", str(free_port()),
+           "--out", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert re.search(r"^dropped 3 objects: ", r.stdout, re.M), r.stdout[-2000:]
+    picks = _check_loop(r.stdout, 3)
+    assert sum(m.group(5) == "picked" for m in picks) >= 1, r.stdout[-3000:]  # the shipped FSG model picks
+    assert (out / "pick0.png").stat().st_size > 1000  # the grasp overlay of the first attempt
+
+
+def _wait(url: str, timeout: float = 120) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        try:
+            if httpx.get(url, timeout=2).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.3)
+    raise AssertionError(f"{url} not ready")
+
+
+@pytest.mark.timeout(400)
+def test_demo_attaches_to_a_running_cell(tmp_path):
+    """What the compose `demo` profile runs: the loop against an executor and a service started
+    on their own (here as loopback peers instead of clients of a router)."""
+    zport, hport = free_port(), free_port()
+    ep = f"tcp/127.0.0.1:{zport}"
+    env = {**os.environ, "FSG_CELL": "cellx", "FSG_ZENOH_CONNECT": ep, "FSG_LOG_LEVEL": "WARNING",
+           "FSG_MODELS_DIR": os.path.join(REPO, "models")}
+    ex = subprocess.Popen([sys.executable, "-m", "fsg.cli", "executor", "run", "--adapter", "sim", "--cell", "cellx",
+                           "--listen", ep, "--journal", str(tmp_path / "j.sqlite")], env=env)
+    sv = None
+    try:
+        time.sleep(2)
+        sv = subprocess.Popen([sys.executable, "-m", "fsg.cli", "serve", "--host", "127.0.0.1", "--port", str(hport)],
+                              env=env)
+        url = f"http://127.0.0.1:{hport}"
+        _wait(url + "/readyz")
+        r = subprocess.run([sys.executable, "-m", "fsg.cli", "demo", "--url", url, "--connect", ep, "--cell", "cellx",
+                            "--objects", "1", "--exit", "--out", str(tmp_path / "out")],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        _check_loop(r.stdout, 1)
+        assert ex.poll() is None and sv.poll() is None  # attaching leaves the cell running
+    finally:
+        for p in (sv, ex):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                p.wait(timeout=30)

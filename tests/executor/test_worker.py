@@ -38,6 +38,9 @@ def test_opaque_box_succeeds_with_the_full_ordered_sequence(cell):
     assert cell.client.last_status(events[0].job_id).state == JobState.SUCCEEDED
     st = cell.client.state("exec1")[0]
     assert st.state == "idle" and st.last_state == JobState.SUCCEEDED and st.adapter == "sim"
+    # the final event names the object the world judged; the box left the table for the basket
+    assert events[-1].detail["object"]["shape_id"] == spec.shape_id
+    assert st.objects_on_table == 0
 
 
 def test_flat_object_uses_primitive_1_and_tall_object_primitive_2(cell):
@@ -78,7 +81,7 @@ def test_plan_outside_the_workspace_fails_and_the_arm_never_moves(cell):
 @pytest.mark.parametrize("mutate, field", [
     (lambda d: d.update(schema_version=2), "schema_version"),
     (lambda d: d.pop("frame"), "frame"),
-    (lambda d: d["grasp"].update(width_m=0.2), "grasp.width_m"),
+    (lambda d: d["grasp"].update(width_m=0.13), "grasp.width_m"),  # the object (w - 16 mm) passes no 110 mm gap
 ])
 def test_invalid_plans_fail_naming_the_field(cell, mutate, field):
     plan = GraspPlan(job_id=f"bad-{field.replace('.', '-')}", grasp=PlanGrasp(x=0.0, y=0.0, z=0.02, yaw_rad=0.0,
@@ -126,8 +129,12 @@ def test_cancel_during_approach_ends_cancelled(cell):
 
     f = cell.client.follow(plan.job_id, on_event)
     time.sleep(0.05)
-    cell.client.publish_plan(plan)
-    final = f.wait_final(60)
+    cell.adapter.realtime = True  # real-time pacing: the approach lasts long enough to be cancelled
+    try:
+        cell.client.publish_plan(plan)
+        final = f.wait_final(60)
+    finally:
+        cell.adapter.realtime = False
     ev = f.events
     f.close()
     assert final.state == JobState.CANCELLED and "operator" in final.reason
@@ -178,6 +185,7 @@ def test_sim_reset_queryable_drops_objects(cell):
     assert [o["family"] for o in objs] == ["coin", "box"]
     assert all(abs(o["position"][0]) <= 0.15 and abs(o["position"][1]) <= 0.15 for o in objs)
     assert len(cell.world.object_ids) == 2
+    assert cell.client.state("exec1")[0].objects_on_table == 2
 
 
 def test_liveliness_disappears_when_the_worker_stops(tmp_path):

@@ -156,6 +156,15 @@ class RobotAdapter(abc.ABC):
         """Called before a job with the grasp position (world, m); simulation uses it to know
         which object the world judges."""
 
+    def target_info(self) -> dict | None:
+        """What the adapter knows of the object of the current / last job (simulation: shape id,
+        family, categories), else None."""
+        return None
+
+    def objects_on_table(self) -> int | None:
+        """How many objects lie on the table inside the workspace (simulation), else None."""
+        return None
+
     @property
     def camera_id(self) -> str | None:
         """Id of a camera this adapter serves (simulation), else None."""

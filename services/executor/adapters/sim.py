@@ -393,6 +393,18 @@ class SimAdapter(RobotAdapter):
     def target(self) -> int | None:
         return self._target
 
+    def target_info(self) -> dict | None:
+        with self.lock:
+            if self._target is None or self.world is None or self._target not in self.world.object_ids:
+                return None
+            spec = self.world.object_spec(self._target)
+            return {"body_id": self._target, "shape_id": spec.shape_id, "family": spec.family,
+                    "categories": sorted(spec.categories)}
+
+    def objects_on_table(self) -> int | None:
+        with self.lock:
+            return None if self.world is None else len(self.world.objects_on_table())
+
     def object_held(self, min_height: float) -> bool | None:
         with self.lock:
             if self._target is None:

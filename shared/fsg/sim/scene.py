@@ -315,6 +315,16 @@ class SimWorld:
         a = BASKET_INNER / 2
         return abs(x - BASKET_CENTER[0]) <= a and abs(y - BASKET_CENTER[1]) <= a and 0.0 <= z <= BASKET_WALL_H + 0.05
 
+    def objects_on_table(self, margin: float = 0.03) -> list[int]:
+        """Objects whose centre lies over the drop area (|x|, |y| <= WORKSPACE_HALF + margin, m)
+        and below 10 cm above the table: what is left to clear (not in the basket, not fallen off)."""
+        out = []
+        for b in self._specs:
+            (x, y, z), _ = pb.getBasePositionAndOrientation(b, physicsClientId=self.client)
+            if abs(x) <= WORKSPACE_HALF + margin and abs(y) <= WORKSPACE_HALF + margin and -0.01 <= z <= 0.10:
+                out.append(b)
+        return out
+
     def step(self, n: int = 1) -> None:
         for _ in range(int(n)):
             pb.stepSimulation(physicsClientId=self.client)
