@@ -10,13 +10,16 @@ PORT   ?= 8000
 
 .PHONY: venv run test test-slow lint bench models data clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml scripts/install_runtime.sh
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (set PYTHON=...)"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	# torch 2.13.0 (CPU build) first, pinned, so nothing pulls a CUDA build.
 	$(PIP) install -q torch==2.13.0
-	$(PIP) install -q -e '.[train,sim,ur,dev]'
+	# the runtime: the same script as the Dockerfile's builder stage (no torch)
+	PIP=$(PIP) bash scripts/install_runtime.sh -q --editable
+	# then training and test tools on top
+	$(PIP) install -q -e '.[train,dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)

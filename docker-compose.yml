@@ -1,35 +1,93 @@
-# A simulated cell: a Zenoh router, the inference service and the executor (PyBullet UR5).
-#   docker compose up --build
-#   curl localhost:8000/readyz ; fsg status --follow --connect tcp/localhost:7447
+# A simulated cell: a Zenoh router, the inference service and the executor (PyBullet UR5 + soft hand).
+#   docker compose up --build                  # router, service (localhost:8000), executor
+#   docker compose --profile demo up --build   # ... and the demo loop against them (3 objects)
+#   curl localhost:8000/readyz ; fsg status --follow --mode client --connect tcp/localhost:7447
+# Every command, healthcheck and FSG_* variable here is parsed or run by
+# tests/deploy/test_container_files.py and tests/deploy/test_compose_stack.py.
 services:
   zenoh:
-    # keep the router's release in step with the eclipse-zenoh Python package (pyproject: 1.x)
+    # Keep the router's release in step with the eclipse-zenoh Python package (pyproject.toml).
     image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}
     init: true
-    command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
-    ports: ["7447:7447"]
+    # REST plugin on its default port 8000 inside the container, published as 8001 (8000 is the service).
+    command: ["--listen", "tcp/0.0.0.0:7447", "--rest-http-port", "8000", "--no-multicast-scouting"]
+    ports:
+      - "7447:7447"
+      - "8001:8000"
     restart: unless-stopped
+
+  executor:
+    # the three services of our image each name the build, so none is pulled from a registry
+    build: .
+    image: fsg-cell:latest
+    command: ["fsg", "executor", "run"]
+    environment:
+      FSG_EXECUTOR_CELL: cell1
+      FSG_EXECUTOR_ADAPTER: sim
+      FSG_EXECUTOR_ZENOH__MODE: client
+      FSG_EXECUTOR_ZENOH__CONNECT: '["tcp/zenoh:7447"]'
+      FSG_EXECUTOR_JOURNAL_PATH: /var/lib/fsg/journal.sqlite
+    volumes:
+      - executor-journal:/var/lib/fsg
+    # Healthy = an executor of the cell answers its state query through the router
+    # (`fsg executor state` exits 1 when none does). Replaces the image's /readyz check.
+    healthcheck:
+      test: ["CMD", "fsg", "executor", "state", "--cell", "cell1", "--mode", "client", "--connect", "tcp/zenoh:7447"]
+      interval: 10s
+      timeout: 10s
+      retries: 3
+      start_period: 60s
+    depends_on:
+      # no probe of the router's image is relied on (it may have no shell tools); an executor that finds
+      # no router at start-up exits and is restarted
+      zenoh:
+        condition: service_started
+    restart: unless-stopped
+    stop_grace_period: 30s
 
   inference:
     build: .
     image: fsg-cell:latest
+    ports:
+      - "8000:8000"
     environment:
       FSG_CELL: cell1
       FSG_ZENOH_MODE: client
       FSG_ZENOH_CONNECT: tcp/zenoh:7447
       FSG_INTRA_OP_THREADS: "2"
-    ports: ["8000:8000"]
-    depends_on: [zenoh]
+      FSG_WORKERS: "1"
+      FSG_QUEUE_SIZE: "16"
+    # Models: baked into the image at /app/models (FSG_MODELS_DIR); to serve others, mount them over it:
+    # volumes: ["./models:/app/models:ro"]
+    healthcheck:
+      test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=4).status != 200)"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+      start_period: 60s
+    depends_on:
+      zenoh:
+        condition: service_started
+      # The service opens its Zenoh session once at start-up: a healthy executor proves the router routes
+      # (as `fsg cell` starts the service after the executor listens).
+      executor:
+        condition: service_healthy
     restart: unless-stopped
 
-  executor:
+  demo:
+    build: .
     image: fsg-cell:latest
-    command: ["fsg", "executor", "run", "--adapter", "sim", "--cell", "cell1",
-              "--mode", "client", "--connect", "tcp/zenoh:7447", "--journal", "/var/lib/fsg/journal.sqlite"]
-    volumes: ["executor-journal:/var/lib/fsg"]
-    depends_on: [zenoh, inference]
-    restart: unless-stopped
-    stop_grace_period: 30s
+    profiles: ["demo"]
+    command: ["fsg", "demo", "--url", "http://inference:8000", "--mode", "client", "--connect", "tcp/zenoh:7447",
+              "--cell", "cell1", "--objects", "3", "--exit"]
+    healthcheck:
+      disable: true
+    depends_on:
+      inference:
+        condition: service_healthy
+      executor:
+        condition: service_healthy
+    restart: "no"
 
 volumes:
   executor-journal:

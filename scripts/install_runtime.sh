@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The one runtime install step of the cell: the inference service and the executor worker with
+# the PyBullet simulation (sim) and UR RTDE (ur) adapters; onnxruntime, opencv-python-headless,
+# eclipse-zenoh; no torch. The Dockerfile's builder stage and `make venv` both run this script,
+# so the image holds what the tests run on (tests/deploy/test_container_files.py checks that).
+#
+#   PIP="/opt/venv/bin/python -m pip" scripts/install_runtime.sh            # Dockerfile
+#   PIP=.venv/bin/pip scripts/install_runtime.sh -q --editable              # make venv
+#
+# Arguments are passed to `pip install` before the requirement (e.g. --editable, -q).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# pyproject.toml's extras installed with the base dependencies (none of them may pull torch).
+RUNTIME_EXTRAS="sim,ur"
+
+PIP="${PIP:-python -m pip}"
+# shellcheck disable=SC2086  # PIP may be a command with arguments ("python -m pip")
+$PIP install "$@" ".[${RUNTIME_EXTRAS}]"
