@@ -74,6 +74,19 @@ def jpeg_header(data: bytes, field: str) -> tuple[int, int, int, int]:
     raise bad_input(f"{field}: corrupt JPEG (no frame header)", field, "undecodable_image")
 
 
+def header_size(data: bytes, field: str = "rgb") -> tuple[int, int] | None:
+    """(width, height) of a PNG / JPEG from its header, None when it has none (decode reports why)."""
+    try:
+        kind = sniff(data)
+        if kind == "png":
+            return png_header(data, field)[:2]
+        if kind == "jpeg":
+            return jpeg_header(data, field)[:2]
+    except ApiError:
+        return None
+    return None
+
+
 def _check_pixels(w: int, h: int, max_pixels: int, field: str) -> None:
     if w <= 0 or h <= 0:
         raise bad_input(f"{field}: image has zero size ({w}x{h})", field, "undecodable_image")

@@ -2,7 +2,9 @@
 
 All algorithmic work is in the shared core (fsg.preprocess, fsg.postprocess, fsg.primitives), so
 training evaluation and the service run the same code. Runs in a worker thread (blocking).
-Timings are milliseconds; pixel coordinates are those of the uploaded image.
+Timings are milliseconds; pixel coordinates are those of the uploaded image. The colour image
+decodes on a helper thread while the depth decodes and is filtered: "decode" is the depth decode,
+"preprocess" includes any wait for the colour image.
 """
 
 from __future__ import annotations
@@ -11,12 +13,22 @@ import math
 import threading
 import time
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
-from fsg.preprocess import PreprocessError, Roi, TemporalFilter, centred_roi, ensure_plane, preprocess_frame
+from fsg.preprocess import (
+    PreprocessError,
+    Roi,
+    TemporalFilter,
+    centred_roi,
+    crop,
+    ensure_plane,
+    normalise_input,
+    preprocess_depth,
+)
 from fsg.schemas import CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
 
 from . import decode as dec
@@ -72,6 +84,8 @@ def _intrinsics(cam: CameraInfo, width: int, height: int) -> CameraIntrinsics:
     except GeometryError as exc:
         raise bad_input(f"camera: {exc}", "camera", "invalid_camera") from None
 
+
+_RGB_POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="fsg-rgb-decode")
 
 PLANE_STRIDE = 4  # the table-plane fit runs on every 4th pixel of every 4th row (exact intrinsics scaling)
 
@@ -134,40 +148,49 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     if req.execute and cam.T_world_camera is None:
         raise bad_input("camera.T_world_camera: execute=true needs the camera-to-world extrinsic "
                         "to express the plan in the world frame", "camera.T_world_camera", "missing_extrinsic")
-    rgb = dec.decode_rgb(req.rgb, max_pixels) if (card.needs_rgb or req.overlay) else None
-    depth = dec.decode_depth(req.depth, cam.depth_scale, max_pixels)
+    # The colour image decodes on a helper thread (cv2 releases the GIL) while this thread decodes
+    # and pre-processes the depth: at concurrency 1 the two halves overlap on two cores.
+    rgb_job = _RGB_POOL.submit(dec.decode_rgb, req.rgb, max_pixels) if (card.needs_rgb or req.overlay) else None
+    try:
+        depth = dec.decode_depth(req.depth, cam.depth_scale, max_pixels)
+        h, w = depth.shape
+        rgb_size = dec.header_size(req.rgb) if rgb_job is not None else None
+        if rgb_size is not None and rgb_size != (w, h):
+            raise bad_input(f"depth: size {w}x{h} differs from rgb {rgb_size[0]}x{rgb_size[1]} "
+                            "(depth must be aligned to colour)", "depth", "size_mismatch")
+        dec.check_depth_valid(depth)
+        size = card.size
+        if w < size or h < size:
+            raise bad_input(f"depth: image {w}x{h} is smaller than the {size}x{size} network input", "depth",
+                            "image_too_small")
+        xy = dec.parse_roi(req.roi, w, h, size)
+        roi = Roi(xy[0], xy[1], size) if xy else centred_roi(w, h, size)
+        k = _intrinsics(cam, w, h)
+        t1 = time.perf_counter()
+        try:
+            if req.stream:
+                tf, lock = filters.get(req.stream)
+                with lock:
+                    full, filled, roi = preprocess_depth(depth, roi, temporal=tf)
+            else:
+                full, filled, roi = preprocess_depth(depth, roi)
+            plane = _plane(cam, full, k)
+        except PreprocessError as exc:
+            raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
+    finally:
+        rgb = rgb_job.result() if rgb_job is not None else None  # its ApiError (bad rgb) surfaces here
     if rgb is not None:
         dec.check_same_size(rgb, depth)
-    dec.check_depth_valid(depth)
-    h, w = depth.shape
-    size = card.size
-    if w < size or h < size:
-        raise bad_input(f"depth: image {w}x{h} is smaller than the {size}x{size} network input", "depth",
-                        "image_too_small")
-    xy = dec.parse_roi(req.roi, w, h, size)
-    roi = Roi(xy[0], xy[1], size) if xy else centred_roi(w, h, size)
-    k = _intrinsics(cam, w, h)
-    t1 = time.perf_counter()
-
-    try:
-        if req.stream:
-            tf, lock = filters.get(req.stream)
-            with lock:
-                pre = preprocess_frame(rgb, depth, roi, spec=card.input, temporal=tf)
-        else:
-            pre = preprocess_frame(rgb, depth, roi, spec=card.input)
-        plane = _plane(cam, pre.depth_filtered_full, k)
-    except PreprocessError as exc:
-        raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
+    net_input = normalise_input(crop(rgb, roi) if card.needs_rgb else None, filled, card.input)
     t2 = time.perf_counter()
 
-    outputs = model.run(pre.net_input)
+    outputs = model.run(net_input)
     t3 = time.perf_counter()
 
     maps = decode_outputs(outputs, card.output)
     T = np.asarray(cam.T_world_camera, dtype=np.float64) if cam.T_world_camera is not None else None
     try:
-        ranked = rank_grasps(maps, roi, pre.depth_filled, k, plane, T, top_k=req.top_k,
+        ranked = rank_grasps(maps, roi, filled, k, plane, T, top_k=req.top_k,
                              postprocess=card.postprocess)
     except GeometryError as exc:
         raise bad_input(f"no usable grasp geometry: {exc}", "depth", "geometry") from None

@@ -93,14 +93,18 @@ def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = No
     candidates: list[tuple[float, int, int]] = []
     if maxima.any():
         n, labels, _, centroids = cv2.connectedComponentsWithStats(maxima.astype(np.uint8), connectivity=8)
+        ys, xs = np.nonzero(maxima)  # member pixels only: per-component work stays O(maxima)
+        lab_of = labels[ys, xs]
+        best = np.zeros(n, np.float32)
+        np.maximum.at(best, lab_of, qs[ys, xs])
         for lab in range(1, n):
             cx, cy = centroids[lab]
             xi, yi = int(round(cx)), int(round(cy))
             if labels[yi, xi] != lab:  # non-convex component: nearest member pixel to the centre
-                ys, xs = np.nonzero(labels == lab)
-                j = int(np.argmin((xs - cx) ** 2 + (ys - cy) ** 2))
-                xi, yi = int(xs[j]), int(ys[j])
-            candidates.append((float(qs[labels == lab].max()), xi, yi))
+                mine = lab_of == lab
+                j = int(np.argmin((xs[mine] - cx) ** 2 + (ys[mine] - cy) ** 2))
+                xi, yi = int(xs[mine][j]), int(ys[mine][j])
+            candidates.append((float(best[lab]), xi, yi))
     if not candidates:  # Eq. 5a: the arg-max of Q is always a grasp
         yi, xi = np.unravel_index(int(np.argmax(qs)), qs.shape)
         candidates.append((float(qs[yi, xi]), int(xi), int(yi)))

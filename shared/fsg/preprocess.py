@@ -49,44 +49,58 @@ def _valid(d: np.ndarray) -> np.ndarray:
     return np.isfinite(d) & (d > 0)
 
 
-def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float, span: int = 16) -> np.ndarray:
-    """One left -> right pass along axis 1; returns the filtered array.
+def _axis_slice(axis: int, start: int | None, stop: int | None) -> tuple[slice, slice]:
+    return (slice(None), slice(start, stop)) if axis == 1 else (slice(start, stop), slice(None))
 
-    y[i] = alpha * x[i] + (1 - alpha) * y[i-1] where x[i] and x[i-1] are valid and closer than
-    delta, else y[i] = x[i]. The linear recurrence is evaluated by recursive doubling over `span`
-    (a power of two) neighbours: the dropped tail weighs (1 - alpha) ** span (1.5e-5 for alpha
-    0.5) times a residual below delta, i.e. sub-micrometre.
+
+def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float, axis: int = 1,
+                    reverse: bool = False, span: int = 16) -> np.ndarray:
+    """One recursive pass along `axis` (increasing index, or decreasing when `reverse`).
+
+    Forward: y[i] = alpha * x[i] + (1 - alpha) * y[i-1] where x[i] and x[i-1] are valid and closer
+    than delta, else y[i] = x[i] (backward: the same with i+1). In residuals e = y - x the
+    recurrence is e[i] = a[i] * (e[i-1] + x[i-1] - x[i]) with a[i] = (1 - alpha) * link(i-1, i),
+    evaluated by recursive doubling over `span` (a power of two) neighbours, in place along either
+    axis (no transposes). The dropped tail weighs (1 - alpha) ** span (1.5e-5 for alpha 0.5) times
+    a residual below delta, i.e. sub-micrometre.
     """
-    # In residuals e = y - x the recurrence is e[i] = a[i] * e[i-1] + a[i] * (x[i-1] - x[i]): its
-    # forcing terms are neighbour differences (< delta), so truncating the history is harmless.
+    n = y.shape[axis]
+    prev, cur = _axis_slice(axis, None, n - 1), _axis_slice(axis, 1, None)
+    diff = y[cur] - y[prev]  # x[i] - x[i-1]
+    link = valid[cur] & valid[prev] & (np.abs(diff) < delta)
     a = np.zeros_like(y)
-    m = valid[:, 1:] & valid[:, :-1] & (np.abs(y[:, 1:] - y[:, :-1]) < delta)
-    a[:, 1:] = m * np.float32(1.0 - alpha)
     e = np.zeros_like(y)
-    e[:, 1:] = a[:, 1:] * (y[:, :-1] - y[:, 1:])
+    c = np.float32(1.0 - alpha)
+    if not reverse:
+        a[cur] = link * c
+        e[cur] = -a[cur] * diff
+    else:
+        a[prev] = link * c
+        e[prev] = a[prev] * diff
     s = 1
-    while s < span:
-        e[:, s:] += a[:, s:] * e[:, :-s]
-        a[:, s:] *= a[:, :-s]
+    while s < min(span, n):
+        near, far = _axis_slice(axis, s, None), _axis_slice(axis, None, n - s)
+        if reverse:
+            near, far = far, near
+        e[near] += a[near] * e[far]
+        a[near] *= a[far]
         s *= 2
-    return y + e
+    e += y
+    return e
 
 
 def spatial_filter(depth: np.ndarray, alpha: float = 0.5, delta: float = 0.02, iterations: int = 1) -> np.ndarray:
-    """Edge-preserving spatial filter; returns float32 metres with invalid pixels 0."""
+    """Edge-preserving spatial filter; returns float32 metres with invalid pixels 0.
+
+    Passes in the librealsense order: left -> right, right -> left, top -> bottom, bottom -> top."""
     if not (0 < alpha <= 1) or delta <= 0 or iterations < 0:
         raise ValueError("spatial filter needs 0 < alpha <= 1, delta > 0, iterations >= 0")
     d = np.asarray(depth, dtype=np.float32)
     valid = _valid(d)
     y = np.where(valid, d, 0).astype(np.float32)
     for _ in range(iterations):
-        y = _recursive_pass(y, valid, alpha, delta)
-        y = _recursive_pass(y[:, ::-1], valid[:, ::-1], alpha, delta)[:, ::-1]
-        yt = np.ascontiguousarray(y.T)  # vertical passes on a contiguous transpose
-        vt = np.ascontiguousarray(valid.T)
-        yt = _recursive_pass(yt, vt, alpha, delta)
-        yt = _recursive_pass(yt[:, ::-1], vt[:, ::-1], alpha, delta)[:, ::-1]
-        y = np.ascontiguousarray(yt.T)
+        for axis, reverse in ((1, False), (1, True), (0, False), (0, True)):
+            y = _recursive_pass(y, valid, alpha, delta, axis, reverse)
     y[~valid] = 0
     return y
 
@@ -244,30 +258,36 @@ class FilterConfig:
     temporal_delta: float = 0.02
 
 
-def preprocess_frame(rgb: np.ndarray | None, depth_m: np.ndarray, roi: Roi | None = None,
-                     spec: dict | None = None, filters: FilterConfig = FilterConfig(),
-                     temporal: TemporalFilter | None = None, filter_margin: int = 8) -> Preprocessed:
-    """Filter, crop, inpaint and normalise one frame (full image in, network input out).
+def preprocess_depth(depth_m: np.ndarray, roi: Roi | None = None, filters: FilterConfig = FilterConfig(),
+                     temporal: TemporalFilter | None = None, filter_margin: int = 8) -> tuple[np.ndarray, np.ndarray, Roi]:
+    """The depth half of `preprocess_frame`: (filtered full image, filled crop, roi), metres.
 
-    The spatial filter runs on the crop plus `filter_margin` pixels (all it can influence there).
-    """
+    The spatial filter runs on the crop plus `filter_margin` pixels (all it can influence there)."""
     d = np.asarray(depth_m, dtype=np.float32)
     if d.ndim != 2:
         raise PreprocessError(f"depth must be 2-D, got shape {d.shape}", "depth")
     h, w = d.shape
     roi = check_roi(roi or centred_roi(w, h), w, h)
-    if not _valid(d).any():
+    valid = _valid(d)
+    if not valid.any():
         raise PreprocessError("depth image has no valid pixel", "depth")
     if temporal is not None:
         d = temporal(d)
-    full = np.where(_valid(d), d, 0).astype(np.float32)
+        valid = _valid(d)
+    full = np.where(valid, d, np.float32(0)).astype(np.float32, copy=False)
     if filters.spatial:
         y0, y1 = max(0, roi.y0 - filter_margin), min(h, roi.y0 + roi.size + filter_margin)
         x0, x1 = max(0, roi.x0 - filter_margin), min(w, roi.x0 + roi.size + filter_margin)
         full[y0:y1, x0:x1] = spatial_filter(full[y0:y1, x0:x1], filters.spatial_alpha,
                                             filters.spatial_delta, filters.spatial_iterations)
-    depth_crop = crop(full, roi)
-    filled = inpaint_depth(depth_crop)
+    return full, inpaint_depth(crop(full, roi)), roi
+
+
+def preprocess_frame(rgb: np.ndarray | None, depth_m: np.ndarray, roi: Roi | None = None,
+                     spec: dict | None = None, filters: FilterConfig = FilterConfig(),
+                     temporal: TemporalFilter | None = None, filter_margin: int = 8) -> Preprocessed:
+    """Filter, crop, inpaint and normalise one frame (full image in, network input out)."""
+    full, filled, roi = preprocess_depth(depth_m, roi, filters, temporal, filter_margin)
     rgb_crop = crop(np.asarray(rgb), roi) if rgb is not None else None
     net = normalise_input(rgb_crop, filled, spec)
     return Preprocessed(net, filled, full, rgb_crop, roi)
