@@ -79,3 +79,31 @@ class _Borrowed:
 
     def close(self):
         pass
+
+
+def test_clutter_rounds_clear_the_table_or_stop(cell, tmp_path):
+    """Clutter mode: N objects at once, attempts until the table is clear / K failures in a row."""
+    from fsg.bench import clutter
+
+    data = clutter.run(["fsg"], objects=3, rounds=1, seed=2, max_failures=2, out_dir=str(tmp_path),
+                       json_path=str(tmp_path / "c.json"), cell_factory=lambda sensor: _Borrowed(cell))
+    (rnd,) = data["methods"]["FSG"]["by_round"]
+    assert rnd["objects"] == 3 and len(set(rnd["shape_ids"])) == 3
+    assert 1 <= rnd["attempts"] <= 2 * 3 + 2 and len(rnd["log"]) == rnd["attempts"]
+    if rnd["stop"] == "2 failures in a row":
+        assert [a["success"] for a in rnd["log"][-2:]] == [False, False]
+    else:
+        assert rnd["stop"] in ("table clear", "attempt limit")
+    assert rnd["picked"] == sum(a["success"] for a in rnd["log"]) and rnd["in_basket"] >= rnd["picked"]
+    assert data["clearance_rate"] == rnd["in_basket"] / 3
+    assert json.loads((tmp_path / "c.json").read_text())["methods"]["FSG"]["attempts"] == rnd["attempts"]
+
+
+def test_clutter_rounds_repeat_for_a_seed():
+    from fsg.bench.clutter import make_rounds
+
+    assert make_rounds(24, 5, 3, seed=1) == make_rounds(24, 5, 3, seed=1)
+    assert make_rounds(24, 5, 3, seed=1) != make_rounds(24, 5, 3, seed=2)
+    assert all(len(set(idx)) == 5 for idx, _ in make_rounds(24, 5, 3, seed=1))
+    with pytest.raises(ValueError, match="1..24"):
+        make_rounds(24, 30, 1, seed=0)

@@ -4,12 +4,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from fsg.geometry import (
-    D435_640x480,
     CameraIntrinsics,
+    D435_640x480,
     GeometryError,
     GraspRectangle,
     PinholeCamera,
@@ -28,6 +25,8 @@ from fsg.geometry import (
     world_grasp_to_pixel,
     wrap_angle,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 angles = st.floats(-20, 20, allow_nan=False)
 
@@ -68,12 +67,12 @@ def test_angle_gate_across_wraparound():
 
 
 @given(st.floats(0, 500), st.floats(0, 500), angles, st.floats(1, 200), st.floats(1, 100))
-def test_rectangle_roundtrip(x, y, a, w, l):
-    r = GraspRectangle.from_grasp(x, y, a, w, l)
+def test_rectangle_roundtrip(x, y, a, w, jaw):
+    r = GraspRectangle.from_grasp(x, y, a, w, jaw)
     g = r.to_grasp()
     assert g.x == pytest.approx(x, abs=1e-6) and g.y == pytest.approx(y, abs=1e-6)
     assert angle_difference(g.angle, a) < 1e-6
-    assert g.width == pytest.approx(w, rel=1e-6) and g.length == pytest.approx(l, rel=1e-6)
+    assert g.width == pytest.approx(w, rel=1e-6) and g.length == pytest.approx(jaw, rel=1e-6)
 
 
 @given(st.floats(0, 300), st.floats(0, 300), angles, st.floats(2, 100), st.floats(2, 60),

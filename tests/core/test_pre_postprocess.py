@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from fsg.geometry import D435_640x480, TablePlane, angle_difference
 from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
 from fsg.preprocess import (

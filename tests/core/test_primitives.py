@@ -3,11 +3,10 @@
 import math
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
-
 from fsg.geometry import GeometryError
 from fsg.primitives import HandConstants, Primitive, select_primitive, z2_top
+from hypothesis import given
+from hypothesis import strategies as st
 
 HAND = HandConstants(z1=-0.004, h_c=0.015, grip_depth=0.025)
 

@@ -5,8 +5,6 @@ import struct
 
 import numpy as np
 import pytest
-from pydantic import ValidationError
-
 from fsg import keys
 from fsg.frames import HEADER_SIZE, FrameError, RGBDFrame, decode_frame, encode_frame
 from fsg.geometry import D435_640x480
@@ -22,6 +20,7 @@ from fsg.schemas import (
     dumps,
     loads,
 )
+from pydantic import ValidationError
 
 
 def _plan(**kw):

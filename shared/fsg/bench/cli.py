@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-FULL = {"trials": 5, "height_trials": 5, "model_repeats": 50, "serve_requests": 200}
-REDUCED = {"trials": 1, "height_trials": 2, "model_repeats": 10, "serve_requests": 20, "objects": 6}
+FULL = {"trials": 5, "height_trials": 5, "model_repeats": 50, "serve_requests": 200, "clutter_objects": 5,
+        "clutter_rounds": 10}
+REDUCED = {"trials": 1, "height_trials": 2, "model_repeats": 10, "serve_requests": 20, "objects": 6,
+           "clutter_objects": 3, "clutter_rounds": 1}
 
 
 def register(sub) -> None:
@@ -27,6 +29,10 @@ def register(sub) -> None:
     g.add_argument("--trials", type=int, default=FULL["trials"], help="trials per object (paper: 5)")
     g.add_argument("--objects", nargs="*", default=None, help="shape ids or families (default: all 24)")
     g.add_argument("--ablations", action="store_true", help="also run the ablations")
+    g.add_argument("--clutter", type=int, default=0, metavar="N",
+                   help="clutter mode: drop N objects per round and clear the table (default 0: isolated objects)")
+    g.add_argument("--rounds", type=int, default=10, help="clutter mode: rounds per method")
+    g.add_argument("--max-failures", type=int, default=3, help="clutter mode: stop a round after K failures in a row")
     g.set_defaults(func=_grasp)
 
     r = bs.add_parser("report", help="merge grasp-bench JSON files of one seed into one Table I")
@@ -69,6 +75,12 @@ def _grasp(args) -> int:
     methods = args.methods or list(grasp_bench.METHODS)
     if args.ablations:
         methods += [m for m in grasp_bench.ABLATIONS if m not in methods]
+    if getattr(args, "clutter", 0):
+        from . import clutter
+
+        clutter.run(methods, args.clutter, args.rounds, args.seed, args.max_failures, args.out,
+                    args.json or str(Path(args.out) / "clutter_bench.json"), args.models)
+        return 0
     grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models)
     return 0
 
@@ -122,4 +134,7 @@ def _all(args) -> int:
                json=str(out / "height_bench.json"), models=args.models, model="fsg"))
     _grasp(ns(methods=None, ablations=not args.reduced, trials=cfg["trials"], seed=args.seed, objects=objects,
               out=args.out, json=str(out / "grasp_bench.json"), models=args.models))
+    _grasp(ns(methods=["fsg"] if args.reduced else None, ablations=False, seed=args.seed, out=args.out,
+              clutter=cfg["clutter_objects"], rounds=cfg["clutter_rounds"], max_failures=3,
+              json=str(out / "clutter_bench.json"), models=args.models))
     return 0

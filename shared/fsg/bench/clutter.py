@@ -1,0 +1,137 @@
+"""`fsg bench grasp --clutter N`: clearing a cluttered table (GG-CNN's clutter protocol).
+
+Each round drops N unseen test objects (seeded: which objects and where) at once; then, until
+the table is clear (no object left in the drop area), K attempts in a row failed, or 2N + K
+attempts were made: capture, POST /grasp (the method's model, top grasp), plan on Zenoh, execute
+on the UR5. An attempt succeeds when the executor reports success and the object it judged lies
+in the basket. Figures per method: clearance rate (objects in the basket / objects dropped, over
+all rounds), grasp success rate (successes / attempts), both by round too. Same seed, same rounds
+for every method.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .grasp_bench import ABLATIONS, METHODS, Method, plan_from_grasp
+from .report import markdown_table, write_json
+
+
+def make_rounds(n_specs: int, objects: int, rounds: int, seed: int) -> list[tuple[list[int], tuple[int, ...]]]:
+    """Per round: the test-object indices dropped (distinct) and the seed of their drop."""
+    if objects < 1 or objects > n_specs:
+        raise ValueError(f"clutter needs 1..{n_specs} objects per round, got {objects}")
+    out = []
+    for r in range(rounds):
+        rng = np.random.default_rng([int(seed), 99, r])
+        out.append((sorted(int(i) for i in rng.choice(n_specs, objects, replace=False)), (int(seed), 99, r, 1)))
+    return out
+
+
+def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, timeout_s: float = 120.0) -> dict:
+    """One round on a `SimCell`: drop `specs`, pick until clear / K failures in a row / 2N + K attempts."""
+    world = cell.world
+    with cell.scene():
+        world.remove_all()
+        bodies = world.spawn(list(specs), np.random.default_rng(list(drop_seed)))
+    n = len(bodies)
+    attempts, picked, fails_in_row, log = 0, 0, 0, []
+    stop = ""
+    while True:
+        with cell.scene():
+            left = world.objects_on_table()
+            frame = world.capture(np.random.default_rng([*drop_seed, attempts]))
+        if not left:
+            stop = "table clear"
+            break
+        if fails_in_row >= max_failures:
+            stop = f"{max_failures} failures in a row"
+            break
+        if attempts >= 2 * n + max_failures:
+            stop = "attempt limit"
+            break
+        attempts += 1
+        answer = cell.grasp_client.grasp(frame.rgb, frame.depth, frame.camera, frame.table_plane,
+                                         model=method.model, top_k=1)
+        ok, reason, obj = False, "no grasp", None
+        if answer["grasps"]:
+            plan = plan_from_grasp(answer["grasps"][0], method, cell.cell, answer.get("request_id"))
+            reason = "no world pose"
+            if plan is not None:
+                final = cell.execute(plan, timeout_s)
+                obj = (final.get("detail") or {}).get("object")
+                with cell.scene():
+                    ok = (final["state"] == "succeeded" and obj is not None and world.is_in_basket(obj["body_id"]))
+                reason = "" if ok else (final.get("reason") or final["state"])
+        log.append({"attempt": attempts, "success": ok, "reason": reason,
+                    "object": obj["shape_id"] if obj else None})
+        picked += ok
+        fails_in_row = 0 if ok else fails_in_row + 1
+    with cell.scene():
+        in_basket = sum(world.is_in_basket(b) for b in bodies)
+    return {"objects": n, "attempts": attempts, "picked": picked, "in_basket": int(in_basket), "stop": stop,
+            "log": log}
+
+
+def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, max_failures: int = 3,
+        out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
+        cell_factory=None) -> dict:
+    """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON."""
+    from tqdm import tqdm
+
+    from ..sim.objects import object_library
+    from .cell import SimCell
+
+    specs = object_library("test")
+    plan = make_rounds(len(specs), objects, rounds, seed)
+    catalogue = {**METHODS, **ABLATIONS}
+    factory = cell_factory or (lambda sensor: SimCell(sensor=sensor, seed=seed, models_dir=models_dir))
+    cells: dict[str, object] = {}
+    results: dict[str, dict] = {}
+    try:
+        for key in methods:
+            if key not in catalogue:
+                raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
+            m = catalogue[key]
+            if m.sensor not in cells:
+                cells[m.sensor] = factory(m.sensor)
+            recs = []
+            bar = tqdm(plan, desc=f"bench clutter {key}", unit="round")
+            for idx, drop_seed in bar:
+                recs.append(clear_table(cells[m.sensor], [specs[i] for i in idx], drop_seed, m, max_failures))
+                recs[-1]["shape_ids"] = [specs[i].shape_id for i in idx]
+                done = sum(r["in_basket"] for r in recs)
+                bar.set_postfix(cleared=f"{done}/{objects * len(recs)}")
+            results[m.label] = summarise_rounds(recs)
+    finally:
+        for c in cells.values():
+            c.close()
+    md = f"## Clutter clearing ({objects} objects per round, {rounds} rounds)\n\n" + table_clutter(results) + "\n"
+    print(md, flush=True)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "clutter_bench.md").write_text(md)
+    first = next(iter(results.values()))
+    data = {"seed": seed, "objects_per_round": objects, "rounds": rounds, "max_failures": max_failures,
+            "clearance_rate": first["clearance_rate"], "success_rate": first["success_rate"], "methods": results}
+    write_json(json_path or out / "clutter_bench.json", data)
+    return data
+
+
+def summarise_rounds(recs: list[dict]) -> dict:
+    dropped = sum(r["objects"] for r in recs)
+    cleared = sum(r["in_basket"] for r in recs)
+    attempts = sum(r["attempts"] for r in recs)
+    picked = sum(r["picked"] for r in recs)
+    return {"rounds": len(recs), "objects": dropped, "cleared": cleared, "attempts": attempts, "successes": picked,
+            "clearance_rate": cleared / dropped if dropped else 0.0,
+            "success_rate": picked / attempts if attempts else 0.0, "by_round": recs}
+
+
+def table_clutter(results: dict[str, dict]) -> str:
+    rows = [[m, s["rounds"], s["objects"], s["cleared"], f"{100 * s['clearance_rate']:.0f}", s["attempts"],
+             f"{100 * s['success_rate']:.0f}"] for m, s in results.items()]
+    return markdown_table(["Method", "Rounds", "Objects", "In basket", "Clearance (%)", "Attempts",
+                           "Grasp success (%)"], rows)
