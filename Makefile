@@ -7,6 +7,9 @@ STAMP  := $(VENV)/.installed
 PYTEST := $(PY) -m pytest
 CELL   ?= cell1
 PORT   ?= 8000
+OBJECTS ?= 3
+MODEL  ?= fsg
+GUI    ?=
 
 .PHONY: venv run test test-slow lint bench models data clean
 
@@ -24,8 +27,9 @@ $(STAMP): pyproject.toml scripts/install_runtime.sh
 
 venv: $(STAMP)
 
+# the simulated cell + its pick loop; `make run OBJECTS=5 MODEL=ggcnn2-rgbd GUI=1`; Ctrl-C stops it
 run: $(STAMP)
-	$(PY) -m fsg.cli cell --cell $(CELL) --port $(PORT)
+	$(PY) -m fsg.cli demo --cell $(CELL) --port $(PORT) --objects $(OBJECTS) --model $(MODEL) $(if $(GUI),--gui,)
 
 test: $(STAMP)
 	$(PYTEST) -q -x --durations=15
