@@ -97,6 +97,7 @@ def test_clutter_rounds_clear_the_table_or_stop(cell, tmp_path):
     assert rnd["picked"] == sum(a["success"] for a in rnd["log"]) and rnd["in_basket"] >= rnd["picked"]
     assert data["clearance_rate"] == rnd["in_basket"] / 3
     assert json.loads((tmp_path / "c.json").read_text())["methods"]["FSG"]["attempts"] == rnd["attempts"]
+    assert (tmp_path / "clutter_bench.png").stat().st_size > 1000 and (tmp_path / "clutter_bench.md").exists()
 
 
 def test_clutter_rounds_repeat_for_a_seed():

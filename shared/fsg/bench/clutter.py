@@ -113,6 +113,7 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "clutter_bench.md").write_text(md)
+    plot(results, out / "clutter_bench.png", objects)
     first = next(iter(results.values()))
     data = {"seed": seed, "objects_per_round": objects, "rounds": rounds, "max_failures": max_failures,
             "clearance_rate": first["clearance_rate"], "success_rate": first["success_rate"], "methods": results}
@@ -135,3 +136,28 @@ def table_clutter(results: dict[str, dict]) -> str:
              f"{100 * s['success_rate']:.0f}"] for m, s in results.items()]
     return markdown_table(["Method", "Rounds", "Objects", "In basket", "Clearance (%)", "Attempts",
                            "Grasp success (%)"], rows)
+
+
+def plot(results: dict[str, dict], path: Path, objects: int) -> None:
+    """Clearance and grasp success per method (bars), with each round's clearance as dots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    names = list(results)
+    x = np.arange(len(names))
+    ax.bar(x - 0.2, [100 * results[m]["clearance_rate"] for m in names], 0.4, label="clearance")
+    ax.bar(x + 0.2, [100 * results[m]["success_rate"] for m in names], 0.4, label="grasp success")
+    for i, m in enumerate(names):
+        per = [100 * r["in_basket"] / r["objects"] for r in results[m]["by_round"]]
+        ax.plot(np.full(len(per), i - 0.2), per, "k.", alpha=0.4)
+    ax.set_xticks(x, names, fontsize=8)
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"Clearing {objects} objects per round (simulation)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
