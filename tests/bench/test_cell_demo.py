@@ -82,3 +82,28 @@ def test_demo_attaches_to_a_running_cell(tmp_path):
             if p is not None and p.poll() is None:
                 p.terminate()
                 p.wait(timeout=30)
+
+
+def test_ctrl_c_stops_the_cell_cleanly(tmp_path):
+    """Without --exit the cell stays up with its URL printed; SIGINT (Ctrl-C) stops both processes."""
+    import signal
+
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "fsg.cli", "demo", "--objects", "0", "--port", str(port),
+                          "--zenoh-port", str(free_port()), "--models", os.path.join(REPO, "models"),
+                          "--out", str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        for line in p.stdout:
+            lines.append(line)
+            if line.startswith("cell running: service http://127.0.0.1:"):
+                break
+        assert any(ln.startswith("cell running") for ln in lines), lines
+        assert httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=5).status_code == 200
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=60) == 0
+        with pytest.raises(httpx.HTTPError):  # the service went with it
+            httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=2)
+    finally:
+        if p.poll() is None:
+            p.kill()
