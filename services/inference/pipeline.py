@@ -57,25 +57,39 @@ class GraspResult:
     timings_ms: dict[str, float]
 
 
+@dataclass
+class StreamState:
+    """What the service keeps per camera stream: its temporal filter and the last fitted table
+    plane (re-fitted every PLANE_REFIT_FRAMES frames, so a moved camera is followed)."""
+
+    temporal: TemporalFilter
+    lock: threading.Lock
+    plane: TablePlane | None = None
+    frames_since_fit: int = 0
+
+
+PLANE_REFIT_FRAMES = 30
+
+
 class TemporalFilters:
-    """One fsg.preprocess.TemporalFilter per stream id (least recently used evicted), each with a lock."""
+    """One StreamState per stream id (least recently used evicted), each with a lock."""
 
     def __init__(self, max_streams: int = 64):
         self.max_streams = max_streams
-        self._filters: OrderedDict[str, tuple[TemporalFilter, threading.Lock]] = OrderedDict()
+        self._streams: OrderedDict[str, StreamState] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, stream: str) -> tuple[TemporalFilter, threading.Lock]:
+    def get(self, stream: str) -> StreamState:
         with self._lock:
-            entry = self._filters.get(stream)
-            if entry is None:
-                entry = (TemporalFilter(), threading.Lock())
-                self._filters[stream] = entry
-                while len(self._filters) > self.max_streams:
-                    self._filters.popitem(last=False)
+            st = self._streams.get(stream)
+            if st is None:
+                st = StreamState(TemporalFilter(), threading.Lock())
+                self._streams[stream] = st
+                while len(self._streams) > self.max_streams:
+                    self._streams.popitem(last=False)
             else:
-                self._filters.move_to_end(stream)
-            return entry
+                self._streams.move_to_end(stream)
+            return st
 
 
 def _intrinsics(cam: CameraInfo, width: int, height: int) -> CameraIntrinsics:
@@ -169,12 +183,19 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
         t1 = time.perf_counter()
         try:
             if req.stream:
-                tf, lock = filters.get(req.stream)
-                with lock:
-                    full, filled, roi = preprocess_depth(depth, roi, temporal=tf)
+                st = filters.get(req.stream)
+                with st.lock:
+                    full, filled, roi = preprocess_depth(depth, roi, temporal=st.temporal)
+                    if cam.table_plane is None and st.plane is not None and st.frames_since_fit < PLANE_REFIT_FRAMES:
+                        plane = st.plane  # the stream's fitted plane (a fixed camera sees the same table)
+                        st.frames_since_fit += 1
+                    else:
+                        plane = _plane(cam, full, k)
+                        if cam.table_plane is None:
+                            st.plane, st.frames_since_fit = plane, 1
             else:
                 full, filled, roi = preprocess_depth(depth, roi)
-            plane = _plane(cam, full, k)
+                plane = _plane(cam, full, k)
         except PreprocessError as exc:
             raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
     finally:

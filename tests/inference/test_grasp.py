@@ -113,6 +113,28 @@ def test_temporal_stream(client, scene):
         assert r.status_code == 200, r.text
 
 
+def test_stream_keeps_its_fitted_table_plane(client, scene):
+    """A stream's table plane is fitted once and reused (re-fitted every 30 frames): a frame of the
+    same stream whose table moved 5 cm still reports the first plane; a request without a stream
+    fits the new one."""
+    from fsg_inference.pipeline import PLANE_REFIT_FRAMES
+
+    assert PLANE_REFIT_FRAMES > 1
+    lower = np.where(scene["depth"] > 0, scene["depth"] + 0.05, 0).astype(np.float32)
+    far = {"depth": ("d.npy", npy_bytes(lower), "application/octet-stream")}
+
+    def post(depth_files, stream):
+        files = files_for(scene["rgb_png"], scene["depth_png"], scene["camera"])
+        files.update(depth_files)
+        r = client.post("/grasp", files=files, params={"stream": stream} if stream else {})
+        assert r.status_code == 200, r.text
+        return r.json()["table_depth_m"]
+
+    assert post({}, "cam-plane") == pytest.approx(1.0, abs=0.01)
+    assert post(far, "cam-plane") == pytest.approx(1.0, abs=0.01)  # the cached plane
+    assert post(far, None) == pytest.approx(1.05, abs=0.01)  # no stream: fitted anew
+
+
 def test_models_endpoint(client, models_dir):
     r = client.get("/v1/models")
     assert r.status_code == 200
