@@ -50,6 +50,7 @@ class HandSettings(BaseModel):
     # refused only when the object inside it (width - 0.016 m) could not pass the open fingers.
     max_width: float = 0.125
     pressure: float = Field(1.0, gt=0, le=1)
+    flat_pressure: float = Field(1.0, gt=0, le=1)  # primitive 1 (flat / small, close while lifting)
 
     def constants(self) -> HandConstants:
         return HandConstants(z1=self.z1, h_c=self.h_c, grip_depth=self.grip_depth, agree_tol=self.agree_tol)
@@ -84,10 +85,11 @@ class MotionSettings(BaseModel):
     basket_x: float = 0.0
     basket_y: float = 0.40
 
-    def motion(self, pressure: float) -> MotionConfig:
+    def motion(self, pressure: float, flat_pressure: float | None = None) -> MotionConfig:
         return MotionConfig(safe_z=self.safe_z, move_speed=self.move_speed, approach_speed=self.approach_speed,
                             lift_speed=self.lift_speed, hold_s=self.hold_s, lift_min_height=self.lift_min_height,
-                            basket_xy=(self.basket_x, self.basket_y), pressure=pressure)
+                            basket_xy=(self.basket_x, self.basket_y), pressure=pressure,
+                            flat_pressure=pressure if flat_pressure is None else flat_pressure)
 
 
 class SimSettings(BaseModel):

@@ -68,7 +68,7 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
         from .config import ExecutorConfig
         cfg = ExecutorConfig()
         hand = hand or cfg.hand.constants()
-        motion = motion or cfg.motion.motion(cfg.hand.pressure)
+        motion = motion or cfg.motion.motion(cfg.hand.pressure, cfg.hand.flat_pressure)
     lib = object_library(split)
     results: dict[str, ClassResult] = {}
     total = trials * len(classes)

@@ -39,6 +39,7 @@ class MotionConfig:
     close_lift_speed: float = 0.01
     close_lift_delay_s: float = 0.15  # primitive 1: fingers start sweeping along the table first
     pressure: float = 1.0
+    flat_pressure: float = 1.0  # primitive 1: a gentler squeeze keeps the nails from cutting into thin objects
     lift_min_height: float = 0.10  # object's lowest point above the table to count as lifted
     hold_s: float = 2.0
     basket_xy: tuple[float, float] = (0.0, 0.40)
@@ -84,7 +85,7 @@ def run_grasp(adapter: RobotAdapter, target: GraspTarget, choice: PrimitiveChoic
 
     report(JobState.CLOSING, detail={"close_height_m": close_z, "close_while_lifting": choice.close_while_lifting})
     if choice.close_while_lifting:
-        adapter.gripper_close(cfg.pressure, wait=False)
+        adapter.gripper_close(cfg.flat_pressure, wait=False)
         adapter.wait(cfg.close_lift_delay_s)
         adapter.move_linear(above.with_z(close_z + cfg.close_lift), cfg.close_lift_speed)
         adapter.wait(0.2)

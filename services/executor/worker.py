@@ -79,7 +79,7 @@ class Worker:
         self.adapter = adapter
         self.journal = journal
         self.hand = config.hand.constants()
-        self.motion = config.motion.motion(config.hand.pressure)
+        self.motion = config.motion.motion(config.hand.pressure, config.hand.flat_pressure)
         self._inbox: queue.Queue = queue.Queue()
         self._camera_inbox: queue.Queue = queue.Queue()
         self._jobs: deque[Job] = deque()

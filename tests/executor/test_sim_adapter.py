@@ -133,3 +133,35 @@ def test_scoop_nails_pick_thin_coins_off_the_table():
                           MotionConfig(hold_s=0.5), lambda *x, **k: None)
                 assert w.is_in_basket(b), (spec.shape_id, yaw)
                 a.gripper_open()
+
+
+def test_primitive_1_closes_at_the_flat_pressure_primitive_2_at_the_normal_one():
+    """The squeeze pressure of each primitive comes from the motion config (hand settings)."""
+    from fsg.primitives import select_primitive
+    from fsg.schemas import JobState
+    from fsg.sim.scene import SimWorld
+    from fsg_executor.adapters.sim import SimAdapter
+    from fsg_executor.config import ExecutorConfig
+    from fsg_executor.sequence import GraspTarget, run_grasp
+
+    cfg = ExecutorConfig(hand={"pressure": 0.9, "flat_pressure": 0.5})
+    motion = cfg.motion.motion(cfg.hand.pressure, cfg.hand.flat_pressure)
+    assert (motion.pressure, motion.flat_pressure) == (0.9, 0.5)
+    with SimWorld(seed=0, sensor="ideal") as w:
+        a = SimAdapter(w, arm="floating")
+        a.connect()
+        seen = {}
+        for family in ("coin", "box"):
+            w.remove_all()
+            spec = family_spec(family)
+            b = place(w, spec, 0.0, 0.0, yaw=0.0)
+            h = w.object_top_height(b)
+            choice = select_primitive(h, h)
+
+            def report(state, detail=None, family=family):
+                if state == JobState.LIFTING:
+                    seen[family] = a.gripper_state().pressure
+
+            run_grasp(a, GraspTarget(0.0, 0.0, 0.0, min(spec.dims[0], spec.dims[1]) + 0.016), choice,
+                      motion, report)
+    assert seen == {"coin": 0.5, "box": 0.9}
