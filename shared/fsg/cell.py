@@ -110,14 +110,22 @@ def run(args) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        _stop(procs)
+
+
+def _stop(procs, budget_s: float = 30.0) -> None:
+    """SIGTERM every child, wait for all within one shared budget, then SIGKILL what is left."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + budget_s
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            print(f"pid {p.pid} ({' '.join(p.args[3:5])}) did not stop within {budget_s:.0f} s: killed", flush=True)
+            p.kill()
+            p.wait()
 
 
 @dataclass

@@ -89,19 +89,29 @@ def test_ctrl_c_stops_the_cell_cleanly(tmp_path):
     import signal
 
     port = free_port()
+    import threading
+
+    # INFO logs of the cell's processes go to stderr (shown if this fails); stdout is drained throughout
+    env = {**os.environ, "FSG_LOG_LEVEL": "INFO"}
     p = subprocess.Popen([sys.executable, "-m", "fsg.cli", "demo", "--objects", "0", "--port", str(port),
                           "--zenoh-port", str(free_port()), "--models", os.path.join(REPO, "models"),
-                          "--out", str(tmp_path)], stdout=subprocess.PIPE, text=True)
-    try:
-        lines = []
+                          "--out", str(tmp_path)], stdout=subprocess.PIPE, text=True, env=env)
+    lines, running = [], threading.Event()
+
+    def drain():
         for line in p.stdout:
             lines.append(line)
             if line.startswith("cell running: service http://127.0.0.1:"):
-                break
-        assert any(ln.startswith("cell running") for ln in lines), lines
+                running.set()
+
+    threading.Thread(target=drain, daemon=True).start()
+    try:
+        assert running.wait(180), lines
         assert httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=5).status_code == 200
+        t0 = time.monotonic()
         p.send_signal(signal.SIGINT)
-        assert p.wait(timeout=60) == 0
+        assert p.wait(timeout=120) == 0, lines
+        assert time.monotonic() - t0 < 40, "the cell took more than its shutdown budget"
         with pytest.raises(httpx.HTTPError):  # the service went with it
             httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=2)
     finally:
