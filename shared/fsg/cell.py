@@ -81,6 +81,10 @@ def run(args) -> int:
             summary = pick_loop(args, zc, ex_id, args.url.rstrip("/"), out)
         return 0 if summary.completed else 1
 
+    # Ctrl-C and SIGTERM (docker stop, systemd) stop the cell cleanly, even when SIGINT was
+    # inherited as ignored (a background job of a non-interactive shell).
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     endpoint = f"tcp/127.0.0.1:{args.zenoh_port}"
     py = sys.executable
     procs = []
@@ -111,6 +115,10 @@ def run(args) -> int:
         return 0
     finally:
         _stop(procs)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _stop(procs, budget_s: float = 30.0) -> None:

@@ -93,9 +93,11 @@ def test_ctrl_c_stops_the_cell_cleanly(tmp_path):
 
     # INFO logs of the cell's processes go to stderr (shown if this fails); stdout is drained throughout
     env = {**os.environ, "FSG_LOG_LEVEL": "INFO"}
+    # SIGINT inherited as ignored (as in a background job of a non-interactive shell) must not matter
     p = subprocess.Popen([sys.executable, "-m", "fsg.cli", "demo", "--objects", "0", "--port", str(port),
                           "--zenoh-port", str(free_port()), "--models", os.path.join(REPO, "models"),
-                          "--out", str(tmp_path)], stdout=subprocess.PIPE, text=True, env=env)
+                          "--out", str(tmp_path)], stdout=subprocess.PIPE, text=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     lines, running = [], threading.Event()
 
     def drain():
