@@ -93,14 +93,15 @@ def run(args) -> int:
     try:
         ex_cmd = [py, "-m", "fsg.cli", "executor", "run", "--adapter", "sim", "--cell", args.cell,
                   "--listen", endpoint, "--journal", str(out / "journal.sqlite"), "--seed", str(args.seed)]
-        procs.append(subprocess.Popen(ex_cmd + (["--gui"] if args.gui else []), env=env))
+        procs.append(subprocess.Popen(ex_cmd + (["--gui"] if args.gui else []), env=env, preexec_fn=_die_with_parent))
         url = f"http://{args.host}:{args.port}"
         with ExecutorClient(args.cell, connect=[endpoint]) as zc:
             # The executor listens first, so the service's Zenoh session connects at once (a plan put
             # before the peers are linked would be lost).
             ex_id = zc.wait_for_executor(timeout=120)
             procs.append(subprocess.Popen([py, "-m", "fsg.cli", "serve", "--host", args.host, "--port",
-                                           str(args.port), "--models", args.models], env=env))
+                                           str(args.port), "--models", args.models], env=env,
+                                          preexec_fn=_die_with_parent))
             _wait_http(url + "/readyz", 180)
             print(f"cell {args.cell} up: service {url} (docs {url}/docs, metrics {url}/metrics), Zenoh {endpoint}",
                   flush=True)
@@ -115,6 +116,16 @@ def run(args) -> int:
         return 0
     finally:
         _stop(procs)
+
+
+def _die_with_parent() -> None:
+    """preexec_fn of the cell's processes: on Linux they get SIGTERM when `fsg demo` dies, even by
+    SIGKILL, so no orphaned executor or service is left behind."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _interrupt(signum, frame) -> None:

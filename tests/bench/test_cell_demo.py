@@ -119,3 +119,32 @@ def test_ctrl_c_stops_the_cell_cleanly(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_killing_the_demo_takes_its_cell_down(tmp_path):
+    """SIGKILL of `fsg demo` (no clean-up possible) still ends the executor and the service."""
+    import signal
+
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "fsg.cli", "demo", "--objects", "0", "--port", str(port),
+                          "--zenoh-port", str(free_port()), "--models", os.path.join(REPO, "models"),
+                          "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        for line in p.stdout:
+            if line.startswith("cell running"):
+                break
+        _wait(f"http://127.0.0.1:{port}/readyz", 30)
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=10)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end:
+            try:
+                httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1)
+            except httpx.HTTPError:
+                break  # the orphaned service is gone
+            time.sleep(0.3)
+        else:
+            raise AssertionError("the service outlived its demo process")
+    finally:
+        if p.poll() is None:
+            p.kill()
