@@ -108,3 +108,15 @@ def test_clutter_rounds_repeat_for_a_seed():
     assert all(len(set(idx)) == 5 for idx, _ in make_rounds(24, 5, 3, seed=1))
     with pytest.raises(ValueError, match="1..24"):
         make_rounds(24, 30, 1, seed=0)
+
+
+def test_grasp_bench_outcomes_repeat_for_a_seed(random_models, tmp_path):
+    """Same seed, same code, fresh cells: the same grasps and the same outcomes, trial by trial."""
+    runs = []
+    for k in range(2):
+        data = grasp_bench.run(["fsg"], trials_per_object=1, seed=5, objects=["box", "coin"],
+                               out_dir=str(tmp_path / str(k)), json_path=str(tmp_path / f"{k}.json"),
+                               cell_factory=lambda sensor: SimCell(sensor=sensor, seed=5,
+                                                                   models_dir=str(random_models)))
+        runs.append([(r["object"], r["success"], r.get("pixel"), r["reason"]) for r in data["records"]["FSG"]])
+    assert runs[0] == runs[1] and len(runs[0]) >= 2
