@@ -239,7 +239,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
                 left = _objects_left(zc, ex_id)
                 if summary.picks >= n or left == 0:
                     lost = n - summary.picks
-                    summary.stop_reason = "table clear" + (f" ({lost} off the table)" if lost else "")
+                    summary.stop_reason = "table clear" + (f" ({lost} left the drop area unpicked)" if lost else "")
                     break
                 if fails_in_row >= args.max_failures:
                     summary.stop_reason = f"{fails_in_row} failed attempts in a row"
