@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fsg.net import free_port
+from fsg.net import free_port, wait_http
 
 TARGET_RATIO = 1.2
 
@@ -156,19 +156,7 @@ class ServiceProcess:
              "--port", str(self.port), "--log-level", "warning", "--no-access-log"], env=env)
 
     def wait_ready(self, timeout: float = 120) -> None:
-        import httpx
-
-        t0 = time.time()
-        while time.time() - t0 < timeout:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"service exited with {self.proc.returncode}")
-            try:
-                if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        raise RuntimeError("service not ready")
+        wait_http(self.url + "/readyz", timeout, proc=self.proc)
 
     def close(self) -> None:
         self.proc.terminate()

@@ -53,29 +53,17 @@ def register(sub) -> None:
         p.set_defaults(func=run)
 
 
-def _wait_http(url: str, timeout: float) -> None:
-    import httpx
-
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url, timeout=2.0).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.3)
-    raise RuntimeError(f"{url} not ready after {timeout:.0f} s")
-
-
 def run(args) -> int:
     from fsg_executor.client import ExecutorClient
+
+    from .net import wait_http
 
     if args.rounds is not None:  # the option of the first `fsg cell`
         args.objects = args.rounds
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.url:
-        _wait_http(args.url.rstrip("/") + "/readyz", 180)
+        wait_http(args.url.rstrip("/") + "/readyz", 180, interval=0.3)
         with ExecutorClient(args.cell, connect=args.connect, mode=args.mode) as zc:
             ex_id = zc.wait_for_executor(timeout=120)
             summary = pick_loop(args, zc, ex_id, args.url.rstrip("/"), out)
@@ -102,7 +90,7 @@ def run(args) -> int:
             procs.append(subprocess.Popen([py, "-m", "fsg.cli", "serve", "--host", args.host, "--port",
                                            str(args.port), "--models", args.models], env=env,
                                           preexec_fn=_die_with_parent))
-            _wait_http(url + "/readyz", 180)
+            wait_http(url + "/readyz", 180, interval=0.3)
             print(f"cell {args.cell} up: service {url} (docs {url}/docs, metrics {url}/metrics), Zenoh {endpoint}",
                   flush=True)
             summary = pick_loop(args, zc, ex_id, url, out)

@@ -10,7 +10,7 @@ import time
 
 import httpx
 import pytest
-from fsg.net import free_port
+from fsg.net import free_port, wait_http
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PICK = re.compile(r"^pick (\d+): (\w+) \((\S+)\), primitive (\w+): (picked|failed .*)$")
@@ -42,18 +42,6 @@ def test_demo_picks_three_objects_headless(tmp_path):
     assert (out / "pick0.png").stat().st_size > 1000  # the grasp overlay of the first attempt
 
 
-def _wait(url: str, timeout: float = 120) -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        try:
-            if httpx.get(url, timeout=2).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.3)
-    raise AssertionError(f"{url} not ready")
-
-
 @pytest.mark.timeout(400)
 def test_demo_attaches_to_a_running_cell(tmp_path):
     """What the compose `demo` profile runs: the loop against an executor and a service started
@@ -70,7 +58,7 @@ def test_demo_attaches_to_a_running_cell(tmp_path):
         sv = subprocess.Popen([sys.executable, "-m", "fsg.cli", "serve", "--host", "127.0.0.1", "--port", str(hport)],
                               env=env)
         url = f"http://127.0.0.1:{hport}"
-        _wait(url + "/readyz")
+        wait_http(url + "/readyz")
         r = subprocess.run([sys.executable, "-m", "fsg.cli", "demo", "--url", url, "--connect", ep, "--cell", "cellx",
                             "--objects", "1", "--exit", "--out", str(tmp_path / "out")],
                            capture_output=True, text=True, timeout=300)
@@ -133,7 +121,7 @@ def test_killing_the_demo_takes_its_cell_down(tmp_path):
         for line in p.stdout:
             if line.startswith("cell running"):
                 break
-        _wait(f"http://127.0.0.1:{port}/readyz", 30)
+        wait_http(f"http://127.0.0.1:{port}/readyz", 30)
         p.send_signal(signal.SIGKILL)
         p.wait(timeout=10)
         t_end = time.monotonic() + 30

@@ -6,10 +6,10 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import httpx
 from conftest import files_for, free_port
+from fsg.net import wait_http
 
 
 def test_fsg_serve_process(models_dir, scene):
@@ -20,16 +20,7 @@ def test_fsg_serve_process(models_dir, scene):
                              "--no-execute"], env=env, stderr=subprocess.PIPE, text=True)
     url = f"http://127.0.0.1:{port}"
     try:
-        t0 = time.time()
-        while True:
-            assert proc.poll() is None, "fsg serve exited"
-            try:
-                if httpx.get(url + "/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.time() - t0 < 60
-            time.sleep(0.1)
+        wait_http(url + "/readyz", 60, proc=proc)  # fails the test if fsg serve exits or never gets ready
         assert [m["name"] for m in httpx.get(url + "/v1/models").json()["models"]] == ["ggcnn2-depth"]
         r = httpx.post(url + "/grasp", params={"model": "ggcnn2-depth"}, timeout=30,
                        files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]))

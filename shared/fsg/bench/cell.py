@@ -7,9 +7,8 @@ plans and follows their status. Nothing is mocked; only the process boundary is 
 from __future__ import annotations
 
 import threading
-import time
 
-from ..net import free_port
+from ..net import free_port, wait_http
 
 
 class ServiceThread:
@@ -29,17 +28,7 @@ class ServiceThread:
         self._wait_ready()
 
     def _wait_ready(self, timeout: float = 120.0) -> None:
-        import httpx
-
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(self.url + "/readyz", timeout=2.0).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        raise RuntimeError(f"inference service on {self.url} not ready after {timeout} s")
+        wait_http(self.url + "/readyz", timeout)
 
     def close(self) -> None:
         self.server.should_exit = True
