@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .grasp_bench import ABLATIONS, METHODS, Method, plan_from_grasp
+from .grasp_bench import Method, MethodCells, plan_from_grasp
 from .report import markdown_table, write_json
 
 
@@ -82,32 +82,21 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
     from tqdm import tqdm
 
     from ..sim.objects import object_library
-    from .cell import SimCell
 
     specs = object_library("test")
     plan = make_rounds(len(specs), objects, rounds, seed)
-    catalogue = {**METHODS, **ABLATIONS}
-    factory = cell_factory or (lambda sensor: SimCell(sensor=sensor, seed=seed, models_dir=models_dir))
-    cells: dict[str, object] = {}
     results: dict[str, dict] = {}
-    try:
+    with MethodCells(cell_factory, seed, models_dir) as cells:
         for key in methods:
-            if key not in catalogue:
-                raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
-            m = catalogue[key]
-            if m.sensor not in cells:
-                cells[m.sensor] = factory(m.sensor)
+            m, cell = cells.get(key)
             recs = []
             bar = tqdm(plan, desc=f"bench clutter {key}", unit="round")
             for idx, drop_seed in bar:
-                recs.append(clear_table(cells[m.sensor], [specs[i] for i in idx], drop_seed, m, max_failures))
+                recs.append(clear_table(cell, [specs[i] for i in idx], drop_seed, m, max_failures))
                 recs[-1]["shape_ids"] = [specs[i].shape_id for i in idx]
                 done = sum(r["in_basket"] for r in recs)
                 bar.set_postfix(cleared=f"{done}/{objects * len(recs)}")
             results[m.label] = summarise_rounds(recs)
-    finally:
-        for c in cells.values():
-            c.close()
     md = f"## Clutter clearing ({objects} objects per round, {rounds} rounds)\n\n" + table_clutter(results) + "\n"
     print(md, flush=True)
     out = Path(out_dir)

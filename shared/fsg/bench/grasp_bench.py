@@ -45,6 +45,37 @@ ABLATIONS = {
 }
 
 
+class MethodCells:
+    """The cells of one benchmark run: a method (key of METHODS / ABLATIONS) gets the cell of its
+    sensor model, made on first use by `factory(sensor)` and shared with the other methods on that
+    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg.bench.cell)."""
+
+    def __init__(self, factory=None, seed: int = 0, models_dir: str = "models"):
+        if factory is None:
+            from .cell import SimCell
+
+            def factory(sensor):
+                return SimCell(sensor=sensor, seed=seed, models_dir=models_dir)
+        self.factory = factory
+        self.cells: dict[str, object] = {}
+
+    def get(self, key: str) -> tuple[Method, object]:
+        catalogue = {**METHODS, **ABLATIONS}
+        if key not in catalogue:
+            raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
+        m = catalogue[key]
+        if m.sensor not in self.cells:
+            self.cells[m.sensor] = self.factory(m.sensor)
+        return m, self.cells[m.sensor]
+
+    def __enter__(self) -> MethodCells:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for c in self.cells.values():
+            c.close()
+
+
 def plan_from_grasp(top: dict, method: Method, cell: str, request_id: str | None) -> GraspPlan | None:
     """The executor plan of the service's top grasp (None when it has no world pose)."""
     w = top.get("world")
@@ -181,7 +212,6 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
     from tqdm import tqdm
 
     from ..sim.objects import object_library
-    from .cell import SimCell
 
     specs = object_library("test")
     trials = make_trials(specs, trials_per_object, seed, objects)
@@ -189,18 +219,10 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
         trials = trials[:max_trials]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    catalogue = {**METHODS, **ABLATIONS}
     results, failures, records_all = {}, [], {}
-    factory = cell_factory or (lambda sensor: SimCell(sensor=sensor, seed=seed, models_dir=models_dir))
-    cells: dict[str, object] = {}
-    try:
+    with MethodCells(cell_factory, seed, models_dir) as cells:
         for key in methods:
-            if key not in catalogue:
-                raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
-            m = catalogue[key]
-            if m.sensor not in cells:
-                cells[m.sensor] = factory(m.sensor)
-            cell = cells[m.sensor]
+            m, cell = cells.get(key)
             recs = []
             bar = tqdm(trials, desc=f"bench grasp {key}", unit="trial")
             for t in bar:
@@ -211,9 +233,6 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
             failures += [r for r in recs if not r["success"]]
             results[m.label] = summarise(recs)
             records_all[m.label] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in recs]
-    finally:
-        for c in cells.values():
-            c.close()
     md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \
         + table_categories(results) + "\n\n## Failure reasons\n\n" + table_reasons(results) + "\n"
     print(md, flush=True)
