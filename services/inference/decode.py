@@ -222,10 +222,12 @@ def parse_camera(data: bytes, max_bytes: int, field: str = "camera") -> CameraIn
                         "invalid_camera") from None
 
 
-def check_same_size(rgb: np.ndarray, depth: np.ndarray) -> None:
-    if rgb.shape[:2] != depth.shape[:2]:
-        raise bad_input(f"depth: size {depth.shape[1]}x{depth.shape[0]} differs from rgb "
-                        f"{rgb.shape[1]}x{rgb.shape[0]} (depth must be aligned to colour)", "depth", "size_mismatch")
+def check_same_size(rgb_size: tuple[int, int], depth: np.ndarray) -> None:
+    """rgb_size: (width, height) of the colour image (from its header or its decoded array)."""
+    (w, h), (dh, dw) = rgb_size, depth.shape[:2]
+    if (w, h) != (dw, dh):
+        raise bad_input(f"depth: size {dw}x{dh} differs from rgb {w}x{h} (depth must be aligned to colour)",
+                        "depth", "size_mismatch")
 
 
 def check_depth_valid(depth: np.ndarray) -> None:

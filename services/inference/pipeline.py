@@ -118,6 +118,18 @@ def _plane(cam: CameraInfo, depth: np.ndarray, k: CameraIntrinsics) -> TablePlan
     return ensure_plane(sub, ks, None, max_points=2000, iterations=60)
 
 
+def _stream_plane(st: StreamState, cam: CameraInfo, depth: np.ndarray, k: CameraIntrinsics) -> TablePlane:
+    """The camera's table plane if given, else the stream's fitted one (a fixed camera sees the same
+    table), fitted anew every PLANE_REFIT_FRAMES frames. Call with st.lock held."""
+    if cam.table_plane is None and st.plane is not None and st.frames_since_fit < PLANE_REFIT_FRAMES:
+        st.frames_since_fit += 1
+        return st.plane
+    plane = _plane(cam, depth, k)
+    if cam.table_plane is None:
+        st.plane, st.frames_since_fit = plane, 1
+    return plane
+
+
 def _num(x: float) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
@@ -169,9 +181,8 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
         depth = dec.decode_depth(req.depth, cam.depth_scale, max_pixels)
         h, w = depth.shape
         rgb_size = dec.header_size(req.rgb) if rgb_job is not None else None
-        if rgb_size is not None and rgb_size != (w, h):
-            raise bad_input(f"depth: size {w}x{h} differs from rgb {rgb_size[0]}x{rgb_size[1]} "
-                            "(depth must be aligned to colour)", "depth", "size_mismatch")
+        if rgb_size is not None:  # before the depth checks, as if the colour image were decoded first
+            dec.check_same_size(rgb_size, depth)
         dec.check_depth_valid(depth)
         size = card.size
         if w < size or h < size:
@@ -186,13 +197,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
                 st = filters.get(req.stream)
                 with st.lock:
                     full, filled, roi = preprocess_depth(depth, roi, temporal=st.temporal)
-                    if cam.table_plane is None and st.plane is not None and st.frames_since_fit < PLANE_REFIT_FRAMES:
-                        plane = st.plane  # the stream's fitted plane (a fixed camera sees the same table)
-                        st.frames_since_fit += 1
-                    else:
-                        plane = _plane(cam, full, k)
-                        if cam.table_plane is None:
-                            st.plane, st.frames_since_fit = plane, 1
+                    plane = _stream_plane(st, cam, full, k)
             else:
                 full, filled, roi = preprocess_depth(depth, roi)
                 plane = _plane(cam, full, k)
@@ -201,7 +206,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     finally:
         rgb = rgb_job.result() if rgb_job is not None else None  # its ApiError (bad rgb) surfaces here
     if rgb is not None:
-        dec.check_same_size(rgb, depth)
+        dec.check_same_size((rgb.shape[1], rgb.shape[0]), depth)
     net_input = normalise_input(crop(rgb, roi) if card.needs_rgb else None, filled, card.input)
     t2 = time.perf_counter()
 
