@@ -207,7 +207,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
     """Drop `args.objects` objects, then pick until the table is clear or `max_failures` in a row."""
     import logging
 
-    from .geometry import CameraIntrinsics, PinholeCamera, TablePlane
+    from .geometry import PinholeCamera, TablePlane
     from .grasp_client import GraspClient
 
     logging.getLogger("httpx").setLevel(logging.WARNING)
@@ -238,9 +238,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
                 i = summary.attempts
                 summary.attempts += 1
                 frame = zc.capture("sim0")
-                k = frame.intrinsics
-                cam = PinholeCamera(CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width, k.height, k.depth_scale),
-                                    frame.T_world_camera)
+                cam = PinholeCamera(frame.intrinsics, frame.T_world_camera)
                 plane = TablePlane.from_coefficients(frame.table_plane) if frame.table_plane else None
                 ans = http.grasp(frame.rgb, frame.depth_m(), cam, plane, model=args.model, top_k=3,
                                  execute=True, overlay=True)
