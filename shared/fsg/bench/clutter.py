@@ -42,7 +42,6 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
     while True:
         with cell.scene():
             left = world.objects_on_table()
-            frame = world.capture(np.random.default_rng([*drop_seed, attempts]))
         if not left:
             stop = "table clear"
             break
@@ -52,6 +51,8 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
         if attempts >= 2 * n + max_failures:
             stop = "attempt limit"
             break
+        with cell.scene():
+            frame = world.capture(np.random.default_rng([*drop_seed, attempts]))
         attempts += 1
         answer = cell.grasp_client.grasp(frame.rgb, frame.depth, frame.camera, frame.table_plane,
                                          model=method.model, top_k=1)
