@@ -20,7 +20,9 @@ depth, I_d the measured depth):
   the *higher* (safer, no hard collision) of the two estimates of the object's top at the grasp:
   here z_top = max(z1 + h*, h_m). The fingers then close `grip_depth` below that top (the pad
   length of the soft finger that has to overlap the object), never below z1:
-  close_height = max(z1, z_top - grip_depth).
+  close_height = max(z1, z_top - grip_depth). When that reaches z1 (an object lower than
+  z1 + grip_depth) the fingertips are on the table as in primitive 1, and the hand closes while
+  moving up as there (a refinement of ours: the paper does not say how primitive 2 closes there).
 
 Alternative z2 rules (for the ablation of the benchmark) are selectable with `rule`:
 - "paper": as above.
@@ -118,11 +120,15 @@ def select_primitive(h_pred: float, h_meas: float | None, hand: HandConstants = 
             True)
     z_top = z2_top(h_pred, h_meas if has_meas else None, hand, rule)
     close = max(hand.z1, z_top - hand.grip_depth)
+    # A low object (top under z1 + grip_depth) puts the fingertips on the table as in primitive 1:
+    # closing there without rising would pin the nails against the table.
+    at_table = close <= hand.z1
     return PrimitiveChoice(
         Primitive.NORMAL, close,
         f"max(h*={h_pred * 1000:.1f} mm, h_m={meas_txt}) >= h_c={hand.h_c * 1000:.1f} mm: "
-        f"top {z_top * 1000:.1f} mm ({rule} rule), close {close * 1000:.1f} mm above the table",
-        False)
+        f"top {z_top * 1000:.1f} mm ({rule} rule), close {close * 1000:.1f} mm above the table"
+        + (" (at the table: close while lifting)" if at_table else ""),
+        at_table)
 
 
 def z2_top(h_pred: float, h_meas: float | None, hand: HandConstants, rule: str = "paper") -> float:

@@ -35,6 +35,21 @@ def test_selection_matches_eq7(h_pred, h_meas):
         assert c.close_height == pytest.approx(max(HAND.z1, top - HAND.grip_depth))
 
 
+def test_low_normal_objects_close_while_lifting_at_the_table():
+    # top under z1 + grip_depth: the closing height is clipped to z1 (fingertips on the table)
+    low = select_primitive(0.018, 0.017, HAND)
+    assert low.primitive == Primitive.NORMAL and low.close_height == HAND.z1
+    assert low.close_while_lifting and "close while lifting" in low.reason
+    tall = select_primitive(0.08, 0.08, HAND)
+    assert tall.close_height > HAND.z1 and not tall.close_while_lifting
+
+
+@given(st.floats(0.0, 0.3), st.floats(0.0, 0.3))
+def test_close_while_lifting_exactly_when_the_fingertips_reach_z1(h_pred, h_meas):
+    c = select_primitive(h_pred, h_meas, HAND)
+    assert c.close_while_lifting == (c.close_height <= HAND.z1)
+
+
 def test_missing_measurement_uses_prediction():
     c = select_primitive(0.08, None, HAND)
     assert c.primitive == Primitive.NORMAL

@@ -135,6 +135,59 @@ def test_scoop_nails_pick_thin_coins_off_the_table():
                 a.gripper_open()
 
 
+def _thin_object_trials(adapter, world, families, yaws=(0.0, 0.5)):
+    """Scoop each family's test object (index 0) across its short side; (shape, yaw) -> outcome."""
+    import math
+
+    from fsg.primitives import select_primitive
+    from fsg_executor.sequence import GraspFailed, GraspTarget, MotionConfig, run_grasp
+    out = {}
+    for family in families:
+        for yaw in yaws:
+            world.remove_all()
+            spec = family_spec(family)
+            b = place(world, spec, 0.05, -0.05, yaw=yaw)
+            h = world.object_top_height(b)
+            try:  # the closing axis along the object's short (y) side
+                run_grasp(adapter, GraspTarget(0.05, -0.05, yaw + math.pi / 2, spec.dims[1] + 0.016),
+                          select_primitive(h, h), MotionConfig(hold_s=0.5), lambda *x, **k: None)
+                out[(spec.shape_id, yaw)] = "placed"
+            except GraspFailed as exc:
+                out[(spec.shape_id, yaw)] = str(exc)
+            adapter.gripper_open()
+    return out
+
+
+def test_thin_cards_sheets_and_keys_are_scooped_and_let_go():
+    """0.5-2 mm objects: the 1 mm nails slide under the rim and the objects fall off them over the
+    basket. Measured when this was written: the session-2 hand (2 mm nails, 1 physics substep)
+    failed the sheet at yaw 0.5 ("not lifted"); the 1 mm nails without the substeps left the sheet
+    and the key on a fingertip after the release ("not in the basket")."""
+    from fsg.sim.scene import SimWorld
+    from fsg_executor.adapters.sim import SimAdapter
+    with SimWorld(seed=0, sensor="ideal") as w:
+        a = SimAdapter(w, arm="floating")
+        a.connect()
+        assert w.substeps == 2
+        outcome = _thin_object_trials(a, w, ("card", "sheet", "key"))
+    assert all(v == "placed" for v in outcome.values()), outcome
+
+
+def test_world_substeps_are_validated_and_survive_a_reset():
+    import pybullet as p
+    from fsg.sim.scene import SimWorld
+    with SimWorld(seed=0, sensor="ideal", substeps=3) as w:
+        assert p.getPhysicsEngineParameters(physicsClientId=w.client)["numSubSteps"] == 3
+        w.reset()
+        assert w.substeps == 3
+        assert p.getPhysicsEngineParameters(physicsClientId=w.client)["numSubSteps"] == 3
+        with pytest.raises(ValueError, match="substeps"):
+            w.set_substeps(0)
+    from fsg_executor.adapters.sim import SimAdapter
+    with pytest.raises(ValueError, match="physics_substeps"):
+        SimAdapter(None, physics_substeps=0)
+
+
 def test_primitive_1_closes_at_the_flat_pressure_primitive_2_at_the_normal_one():
     """The squeeze pressure of each primitive comes from the motion config (hand settings)."""
     from fsg.primitives import select_primitive

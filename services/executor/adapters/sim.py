@@ -95,14 +95,16 @@ class SimAdapter(RobotAdapter):
     """UR5 + soft gripper in a `fsg.sim.scene.SimWorld` (built here unless one is given).
 
     world: an existing SimWorld (its objects and camera are used); seed / sensor: for a new one;
-    arm: "ur5" or "floating"; camera_id: id of the served camera; accel: TCP acceleration (m/s^2).
+    arm: "ur5" or "floating"; camera_id: id of the served camera; accel: TCP acceleration (m/s^2);
+    physics_substeps: solver substeps per 1/240 s physics step, set on the world at connect (2:
+    the thin nails and 1 mm cards need it; with 1 they pass into each other, docs/executor.md).
     """
 
     name = "sim"
 
     def __init__(self, world=None, *, seed: int = 0, sensor: str = "fuzzy", arm: str = "ur5",
                  camera_id: str = "sim0", accel: float = 1.0, gripper_params=None,
-                 realtime: bool = False):
+                 realtime: bool = False, physics_substeps: int = 2):
         super().__init__()
         if arm not in ("ur5", "floating"):
             raise ValueError(f"arm must be 'ur5' or 'floating', got {arm!r}")
@@ -112,6 +114,9 @@ class SimAdapter(RobotAdapter):
         self._camera_id = camera_id
         self.accel = accel
         self.realtime = realtime
+        if int(physics_substeps) < 1:
+            raise ValueError(f"physics_substeps must be >= 1, got {physics_substeps}")
+        self.physics_substeps = int(physics_substeps)
         self._gripper_params = gripper_params
         self.lock = threading.RLock()
         self._stop = threading.Event()
@@ -137,6 +142,7 @@ class SimAdapter(RobotAdapter):
             if self.world is None:
                 from fsg.sim.scene import SimWorld
                 self.world = SimWorld(seed=self._seed, sensor=self._sensor)
+            self.world.set_substeps(self.physics_substeps)
             c = self.world.client
             params = self._gripper_params or SoftGripperParams()
             if self.arm_kind == "ur5":

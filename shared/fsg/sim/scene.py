@@ -116,12 +116,13 @@ class SimWorld:
     seed: seeds the sensor noise and the table texture of each capture sequence;
     sensor: "fuzzy" (parametric D435-like artefacts), "ideal" (true depth, same composited RGB) or
     "stereo" (rendered IR dot-pattern pair + SGBM, fsg.sim.stereo);
-    client: an existing PyBullet physics client id to build into (else a new DIRECT one).
+    client: an existing PyBullet physics client id to build into (else a new DIRECT one);
+    time_step: seconds per `step`; substeps: solver substeps per step (the executor uses 2).
     """
 
     def __init__(self, seed: int = 0, sensor: str = "fuzzy", client: int | None = None,
                  camera: PinholeCamera | None = None, sensor_config: SensorConfig | None = None,
-                 time_step: float = 1.0 / 240.0):
+                 time_step: float = 1.0 / 240.0, substeps: int = 1):
         if sensor not in SENSORS:
             raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
         self.sensor = sensor
@@ -129,9 +130,10 @@ class SimWorld:
         self.rng = np.random.default_rng(seed)
         self._own_client = client is None
         self.client = pb.connect(pb.DIRECT) if client is None else int(client)
-        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
-        pb.setTimeStep(time_step, physicsClientId=self.client)
         self._time_step = time_step
+        self._substeps = 1
+        self._physics()
+        self.set_substeps(substeps)
         self.camera = camera or default_camera()
         self._proj = projection_matrix(self.camera.intrinsics).T.flatten().tolist()  # column-major
         self._view = view_matrix(self.camera).T.flatten().tolist()
@@ -150,12 +152,29 @@ class SimWorld:
             self.remove_all()
             return
         pb.resetSimulation(physicsClientId=self.client)
-        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
-        pb.setTimeStep(self._time_step, physicsClientId=self.client)
+        self._physics()
         self._specs.clear()
         self._shape_cache.clear()
         self.table_id = self._build_table()
         self.basket_id = self._build_basket()
+
+    def _physics(self) -> None:
+        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        pb.setTimeStep(self._time_step, physicsClientId=self.client)
+        pb.setPhysicsEngineParameter(numSubSteps=self._substeps, physicsClientId=self.client)
+
+    @property
+    def substeps(self) -> int:
+        return self._substeps
+
+    def set_substeps(self, n: int) -> None:
+        """Split each `step` (time_step s) into n solver substeps: finer contacts for manipulation
+        (a 0.2 m/s finger moves 0.8 mm per 1/240 s step, close to a card's thickness)."""
+        n = int(n)
+        if n < 1:
+            raise ValueError(f"substeps must be >= 1, got {n}")
+        self._substeps = n
+        pb.setPhysicsEngineParameter(numSubSteps=n, physicsClientId=self.client)
 
     # ------------------------------------------------------------------ static bodies
     def _build_table(self) -> int:

@@ -57,7 +57,12 @@ class SoftGripperParams:
     proximal_pressure_curl: float = 0.0
     distal_rest: float = 0.0
     distal_pressure_curl: float = 0.0
-    nail_thickness: float = 0.002  # thin stiff nail plate at each fingertip
+    # Thin stiff nail plate at each fingertip. Its end face rises nail_thickness * sin(nail_angle)
+    # above the table: 1 mm gives 0.9 mm, under the rim of a 1 mm card, so the rim meets the
+    # nail's ramp (the 2 mm plate of session 2 met cards with a 1.8 mm wall and lifted them only
+    # by cutting into them, the same PyBullet tunnelling that then kept them on the nail).
+    # Needs the executor's 2 physics substeps (`SimAdapter.physics_substeps`).
+    nail_thickness: float = 0.001
     nail_protrusion: float = 0.003  # how far the nail extends beyond the distal segment
     # nail_angle > 0: the nail is a thin plate of `nail_length` leaning inwards by this angle
     # (rad, from the finger axis) from the fingertip's inner edge, a scoop / spatula nail: its
