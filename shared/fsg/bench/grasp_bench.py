@@ -166,8 +166,8 @@ def plot(results: dict[str, dict], path: Path) -> None:
         ax.bar(np.arange(len(cats)) + i * width, [100 * v for v in vals], width, label=m)
     ax.set_xticks(np.arange(len(cats)) + width * (len(results) - 1) / 2, cats)
     ax.set_ylabel("success %")
-    ax.set_ylim(0, 100)
-    ax.legend(fontsize=8)
+    ax.set_ylim(0, 118)  # headroom for the legend above the 100% bars
+    ax.legend(fontsize=8, loc="upper center", ncol=3)
     ax.set_title("Closed-loop grasp success in simulation")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
