@@ -48,7 +48,18 @@ class GraspClient:
               **params) -> dict:
         q = {"model": model, "top_k": top_k, "execute": str(execute).lower(), "overlay": str(overlay).lower()}
         q.update({k: v for k, v in params.items() if v is not None})
-        r = self._http.post("/grasp", params=q, files=encode_request(rgb, depth_m, camera, table_plane))
+        files = encode_request(rgb, depth_m, camera, table_plane)
+        try:
+            r = self._http.post("/grasp", params=q, files=files)
+        except httpx.RemoteProtocolError as exc:
+            # A kept-alive connection closed by the server as the request went out (its idle
+            # timeout racing a busy client). Without `execute` the request has no side effect, so
+            # it is sent once more on a new connection; with `execute` a plan may have been
+            # published, so the caller decides.
+            if execute:
+                raise RuntimeError(f"POST /grasp?execute=true: connection closed without an answer ({exc}); "
+                                   "the plan may or may not have been published") from exc
+            r = self._http.post("/grasp", params=q, files=files)
         if r.status_code >= 400:
             raise RuntimeError(f"POST /grasp -> {r.status_code}: {r.text[:300]}")
         return r.json()
