@@ -94,12 +94,20 @@ class JobFollower:
             with self._cv:
                 self._cv.wait(min(0.1, t_end - now))
 
-    def wait_final(self, timeout: float = 120.0) -> StatusEvent:
-        ev = self.wait_for(lambda e: e.final, timeout)
-        if ev is None:
-            raise TimeoutError(f"job {self.job_id}: no final status within {timeout:.0f} s "
-                               f"(got {[e.state.value for e in self.events]})")
-        return ev
+    def wait_final(self, timeout: float = 120.0, *, idle: bool = False) -> StatusEvent:
+        """The final event; TimeoutError after `timeout` s. idle: give up only when a whole
+        `timeout` window brings no new event (a slow job that keeps reporting is not a hang)."""
+        seen = len(self.events)
+        while True:
+            ev = self.wait_for(lambda e: e.final, timeout)
+            if ev is not None:
+                return ev
+            now_seen = len(self.events)
+            if not idle or now_seen == seen:
+                quiet = "no new status" if idle else "no final status"
+                raise TimeoutError(f"job {self.job_id}: {quiet} within {timeout:.0f} s "
+                                   f"(got {[e.state.value for e in self.events]})")
+            seen = now_seen
 
     def close(self) -> None:
         self._sub.undeclare()
@@ -140,13 +148,13 @@ class ExecutorClient:
     def follow(self, job_id: str, on_event: Callable[[StatusEvent], None] | None = None) -> JobFollower:
         return JobFollower(self, job_id, on_event)
 
-    def execute(self, plan: GraspPlan, timeout: float = 120.0, on_event=None) -> list[StatusEvent]:
-        """Subscribe, publish, wait for the final state; returns the ordered events."""
+    def execute(self, plan: GraspPlan, timeout: float = 120.0, on_event=None, idle: bool = False) -> list[StatusEvent]:
+        """Subscribe, publish, wait for the final state (`JobFollower.wait_final`); the ordered events."""
         f = self.follow(plan.job_id, on_event)
         try:
             time.sleep(0.05)  # let the subscription propagate
             self.publish_plan(plan)
-            f.wait_final(timeout)
+            f.wait_final(timeout, idle=idle)
             return f.events
         finally:
             f.close()

@@ -39,8 +39,10 @@ class InProcessExecutor:
             yield self.adapter.world
 
     def execute(self, plan, timeout_s: float = 120.0) -> dict:
-        """Publish `plan`, wait for its final status; returns the final event as a dict plus the states."""
-        events = self.client.execute(plan, timeout=timeout_s)
+        """Publish `plan`, wait for its final status; returns the final event as a dict plus the states.
+        TimeoutError only after `timeout_s` without any new event: a benchmark on a loaded machine
+        runs slower than real time, which is not a hang."""
+        events = self.client.execute(plan, timeout=timeout_s, idle=True)
         final = events[-1]
         d = final.model_dump(mode="json")
         d["states"] = [e.state.value for e in events]
