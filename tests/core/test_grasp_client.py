@@ -62,21 +62,20 @@ def frame():
     return np.zeros((48, 64, 3), np.uint8), np.full((48, 64), 0.7, np.float32), cam
 
 
-def test_a_dropped_connection_is_retried_once_without_execute(frame):
+@pytest.fixture
+def server():
     srv = DropFirstServer()
-    try:
-        with GraspClient(srv.url) as client:
-            answer = client.grasp(*frame, execute=False)
-        assert answer == {"grasps": [], "request": 2} and srv.requests == 2
-    finally:
-        srv.close()
+    yield srv
+    srv.close()
 
 
-def test_a_dropped_connection_with_execute_is_an_error_not_a_second_plan(frame):
-    srv = DropFirstServer()
-    try:
-        with GraspClient(srv.url) as client, pytest.raises(RuntimeError, match="may or may not have been published"):
-            client.grasp(*frame, execute=True)
-        assert srv.requests == 1
-    finally:
-        srv.close()
+def test_a_dropped_connection_is_retried_once_without_execute(server, frame):
+    with GraspClient(server.url) as client:
+        answer = client.grasp(*frame, execute=False)
+    assert answer == {"grasps": [], "request": 2} and server.requests == 2
+
+
+def test_a_dropped_connection_with_execute_is_an_error_not_a_second_plan(server, frame):
+    with GraspClient(server.url) as client, pytest.raises(RuntimeError, match="may or may not have been published"):
+        client.grasp(*frame, execute=True)
+    assert server.requests == 1

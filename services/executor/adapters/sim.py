@@ -114,9 +114,8 @@ class SimAdapter(RobotAdapter):
         self._camera_id = camera_id
         self.accel = accel
         self.realtime = realtime
-        if int(physics_substeps) < 1:
-            raise ValueError(f"physics_substeps must be >= 1, got {physics_substeps}")
-        self.physics_substeps = int(physics_substeps)
+        from fsg.sim.scene import check_substeps
+        self.physics_substeps = check_substeps(physics_substeps, "physics_substeps")
         self._gripper_params = gripper_params
         self.lock = threading.RLock()
         self._stop = threading.Event()

@@ -110,6 +110,13 @@ class SimFrame:
         raise KeyError(f"body {body_id} is not visible in this frame")
 
 
+def check_substeps(n, name: str = "substeps") -> int:
+    """A physics substep count as an int >= 1 (ValueError naming `name` otherwise)."""
+    if int(n) < 1:
+        raise ValueError(f"{name} must be >= 1, got {n}")
+    return int(n)
+
+
 class SimWorld:
     """The simulated cell: table, basket, dropped objects and the overhead fuzzy-depth camera.
 
@@ -131,8 +138,6 @@ class SimWorld:
         self._own_client = client is None
         self.client = pb.connect(pb.DIRECT) if client is None else int(client)
         self._time_step = time_step
-        self._substeps = 1
-        self._physics()
         self.set_substeps(substeps)
         self.camera = camera or default_camera()
         self._proj = projection_matrix(self.camera.intrinsics).T.flatten().tolist()  # column-major
@@ -170,11 +175,8 @@ class SimWorld:
     def set_substeps(self, n: int) -> None:
         """Split each `step` (time_step s) into n solver substeps: finer contacts for manipulation
         (a 0.2 m/s finger moves 0.8 mm per 1/240 s step, close to a card's thickness)."""
-        n = int(n)
-        if n < 1:
-            raise ValueError(f"substeps must be >= 1, got {n}")
-        self._substeps = n
-        pb.setPhysicsEngineParameter(numSubSteps=n, physicsClientId=self.client)
+        self._substeps = check_substeps(n)
+        self._physics()
 
     # ------------------------------------------------------------------ static bodies
     def _build_table(self) -> int:
