@@ -8,13 +8,19 @@ import math
 import cv2
 import numpy as np
 from fsg.preprocess import Roi
+from fsg.view import NetworkView
 
 
-def draw_grasps(rgb: np.ndarray, grasps: list[dict], roi: Roi | None = None) -> np.ndarray:
+def draw_grasps(rgb: np.ndarray, grasps: list[dict], roi: Roi | NetworkView | None = None) -> np.ndarray:
     """(H, W, 3) RGB -> a copy with each grasp's closing line (red, fingers in blue), rank label and
-    the network crop (grey). grasps: dicts with pixel x, y, angle_rad, width_px (full image px)."""
+    the network crop or view outline (grey). grasps: dicts with pixel x, y, angle_rad, width_px
+    (full image px)."""
     img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
-    if roi is not None:
+    if isinstance(roi, NetworkView):
+        s = roi.size - 1
+        u, v = roi.view_to_source(np.array([0, s, s, 0]), np.array([0, 0, s, s]))
+        cv2.polylines(img, [np.round(np.stack([u, v], -1)).astype(np.int32)], True, (128, 128, 128), 1)
+    elif roi is not None:
         cv2.rectangle(img, (roi.x0, roi.y0), (roi.x0 + roi.size - 1, roi.y0 + roi.size - 1), (128, 128, 128), 1)
     for g in grasps:
         p = g["pixel"]
@@ -38,7 +44,7 @@ def _pt(p) -> tuple[int, int]:
     return int(round(float(p[0]))), int(round(float(p[1])))
 
 
-def overlay_png_base64(rgb: np.ndarray, grasps: list[dict], roi: Roi | None = None) -> str:
+def overlay_png_base64(rgb: np.ndarray, grasps: list[dict], roi: Roi | NetworkView | None = None) -> str:
     ok, buf = cv2.imencode(".png", draw_grasps(rgb, grasps, roi), [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise RuntimeError("PNG encoding of the overlay failed")

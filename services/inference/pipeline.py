@@ -19,16 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
-from fsg.preprocess import (
-    PreprocessError,
-    Roi,
-    TemporalFilter,
-    centred_roi,
-    crop,
-    ensure_plane,
-    normalise_input,
-    preprocess_depth,
-)
+from fsg.preprocess import PreprocessError, TemporalFilter, ensure_plane, normalise_input, view_depth
+from fsg.view import NetworkView, ViewError, card_resolution, network_view
 from fsg.schemas import CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
 
 from . import decode as dec
@@ -134,6 +126,19 @@ def _num(x: float) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
+def _roi_dict(view: NetworkView, xy: tuple[int, int] | None) -> dict:
+    """The answer's "roi": the requested (or centred) 300 px box's corner, its size, and for a metric
+    view its ground resolution (m/px) and the source pixels of the view's four corners."""
+    s = view.size
+    if view.is_crop:
+        return {"x0": view.x0, "y0": view.y0, "size": s}
+    k = view.source
+    x0, y0 = xy if xy else (int(round((k.width - 1) / 2.0 - (s - 1) / 2.0)), int(round((k.height - 1) / 2.0 - (s - 1) / 2.0)))
+    u, v = view.view_to_source(np.array([0, s - 1, s - 1, 0]), np.array([0, 0, s - 1, s - 1]))
+    return {"x0": int(x0), "y0": int(y0), "size": s, "ground_resolution_m": view.resolution_m,
+            "corners_px": [[round(float(a), 2), round(float(b), 2)] for a, b in zip(u, v)]}
+
+
 def grasp_dict(g: RankedGrasp) -> dict:
     p = g.grasp
     w = g.world
@@ -141,7 +146,7 @@ def grasp_dict(g: RankedGrasp) -> dict:
         "rank": g.rank,
         "quality": float(p.quality),
         "pixel": {"x": float(p.x), "y": float(p.y), "angle_rad": float(p.angle), "width_px": float(p.width)},
-        "height": {"predicted_m": _num(g.h_pred), "measured_m": _num(g.h_meas)},
+        "height": {"predicted_m": _num(g.h_pred), "measured_m": _num(g.h_meas), "sigma_m": _num(g.h_sigma)},
         "primitive": {"id": int(g.primitive.primitive), "name": g.primitive.name,
                       "close_height_m": float(g.primitive.close_height), "reason": g.primitive.reason},
         "world": None if w is None else {"x": w.x, "y": w.y, "z": w.z, "yaw_rad": w.yaw, "width_m": w.width},
@@ -189,25 +194,27 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
             raise bad_input(f"depth: image {w}x{h} is smaller than the {size}x{size} network input", "depth",
                             "image_too_small")
         xy = dec.parse_roi(req.roi, w, h, size)
-        roi = Roi(xy[0], xy[1], size) if xy else centred_roi(w, h, size)
         k = _intrinsics(cam, w, h)
         t1 = time.perf_counter()
         try:
             if req.stream:
                 st = filters.get(req.stream)
                 with st.lock:
-                    full, filled, roi = preprocess_depth(depth, roi, temporal=st.temporal)
-                    plane = _stream_plane(st, cam, full, k)
+                    d = st.temporal(depth)
+                    plane = _stream_plane(st, cam, d, k)
             else:
-                full, filled, roi = preprocess_depth(depth, roi)
-                plane = _plane(cam, full, k)
-        except PreprocessError as exc:
+                d = depth
+                plane = _plane(cam, d, k)
+            view = network_view(k, plane, size, card_resolution(card.input), roi_xy=xy)
+            _, filled = view_depth(d, view)
+        except (PreprocessError, ViewError) as exc:
             raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
     finally:
         rgb = rgb_job.result() if rgb_job is not None else None  # its ApiError (bad rgb) surfaces here
     if rgb is not None:
         dec.check_same_size((rgb.shape[1], rgb.shape[0]), depth)
-    net_input = normalise_input(crop(rgb, roi) if card.needs_rgb else None, filled, card.input)
+    rgb_view = view.warp_image(rgb) if rgb is not None else None
+    net_input = normalise_input(rgb_view if card.needs_rgb else None, filled, card.input)
     t2 = time.perf_counter()
 
     outputs = model.run(net_input)
@@ -216,15 +223,15 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     maps = decode_outputs(outputs, card.output)
     T = np.asarray(cam.T_world_camera, dtype=np.float64) if cam.T_world_camera is not None else None
     try:
-        ranked = rank_grasps(maps, roi, filled, k, plane, T, top_k=req.top_k,
-                             postprocess=card.postprocess)
+        ranked = rank_grasps(maps, view, filled, plane, T, top_k=req.top_k, postprocess=card.postprocess)
     except GeometryError as exc:
         raise bad_input(f"no usable grasp geometry: {exc}", "depth", "geometry") from None
     grasps = [grasp_dict(g) for g in ranked]
     if ranked:
         table_depth = ranked[0].table_depth_m
     else:
-        table_depth = float(plane.depth_at(k, roi.x0 + size / 2, roi.y0 + size / 2))
+        cu, cv_ = view.view_to_source((size - 1) / 2.0, (size - 1) / 2.0)
+        table_depth = float(plane.depth_at(k, float(cu), float(cv_)))
     plan = None
     if req.execute and ranked and ranked[0].world is not None:
         plan = make_plan(ranked[0], cam, k, cell, card.name, request_id)
@@ -232,7 +239,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     if req.overlay:
         from .overlay import overlay_png_base64
 
-        overlay_b64 = overlay_png_base64(rgb, grasps, roi)
+        overlay_b64 = overlay_png_base64(rgb, grasps, view)
     t4 = time.perf_counter()
     timings = {"decode": (t1 - t0) * 1e3, "preprocess": (t2 - t1) * 1e3, "inference": (t3 - t2) * 1e3,
                "postprocess": (t4 - t3) * 1e3, "total": (t4 - t_start) * 1e3}
@@ -245,7 +252,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
         "grasps": grasps,
         "job_id": plan.job_id if plan else None,
         "overlay_png_base64": overlay_b64,
-        "roi": {"x0": roi.x0, "y0": roi.y0, "size": roi.size},
+        "roi": _roi_dict(view, xy),
     }
     return GraspResult(body, plan, timings)
 

@@ -21,24 +21,25 @@ import cv2
 import numpy as np
 
 from .geometry import (
-    CameraIntrinsics,
-    PinholeCamera,
     PixelGrasp,
     TablePlane,
     WorldGrasp,
     pixel_grasp_to_world,
 )
-from .preprocess import Roi
+from .view import NetworkView
 from .primitives import HandConstants, PrimitiveChoice, select_primitive
 
-DEFAULT_OUTPUT_SPEC = {"width_scale_px": 150.0, "height_scale_m": 0.2}
+#: card output.height_sigma of a model whose height_logvar map is the log-variance of height_m / height_scale_m.
+HEIGHT_SIGMA_ENCODING = "logvar_normalised"
+DEFAULT_OUTPUT_SPEC = {"width_scale_px": 150.0, "height_scale_m": 0.2, "height_sigma": HEIGHT_SIGMA_ENCODING}
 DEFAULT_POSTPROCESS = {"gaussian_sigma_px": 2.0, "min_distance_px": 10, "threshold": 0.05,
                        "plateau_rel": 0.3, "maxima_window_px": 41}
 
 
 @dataclass
 class GraspMaps:
-    """Decoded maps of one crop (S, S): quality 0..1, angle rad, width px, height m (or None)."""
+    """Decoded maps of one crop (S, S): quality 0..1, angle rad, width px, height m (or None),
+    height_sigma_m: the height's standard deviation, m (None when the model has no height_logvar)."""
 
     quality: np.ndarray
     angle: np.ndarray
@@ -46,6 +47,7 @@ class GraspMaps:
     height_m: np.ndarray | None
     cos2: np.ndarray
     sin2: np.ndarray
+    height_sigma_m: np.ndarray | None = None
 
 
 def _plane(a) -> np.ndarray:
@@ -56,22 +58,34 @@ def _plane(a) -> np.ndarray:
 
 
 def decode_outputs(outputs: dict[str, np.ndarray], output_spec: dict | None = None) -> GraspMaps:
-    """Raw network outputs (names quality, cos2, sin2, width[, height]) -> physical maps."""
+    """Raw network outputs (names quality, cos2, sin2, width[, height[, height_logvar]]) -> physical maps.
+
+    height_logvar is read as the card's output.height_sigma says ("logvar_normalised", the default:
+    sigma_m = exp(0.5 * logvar) * height_scale_m); a card with height_sigma null ignores it.
+    """
     spec = {**DEFAULT_OUTPUT_SPEC, **(output_spec or {})}
     q = _plane(outputs["quality"])
     c, s = _plane(outputs["cos2"]), _plane(outputs["sin2"])
     w = _plane(outputs["width"]) * float(spec["width_scale_px"])
     h = outputs.get("height")
     h = _plane(h) * float(spec["height_scale_m"]) if h is not None else None
-    return GraspMaps(q, 0.5 * np.arctan2(s, c), w, h, c, s)
+    lv, enc = outputs.get("height_logvar"), spec["height_sigma"]
+    if enc not in (None, HEIGHT_SIGMA_ENCODING):
+        raise ValueError(f"model card output.height_sigma must be {HEIGHT_SIGMA_ENCODING!r} or null, got {enc!r}")
+    sigma = None
+    if lv is not None and enc is not None and h is not None:
+        sigma = np.exp(0.5 * _plane(lv)) * np.float32(spec["height_scale_m"])
+    return GraspMaps(q, 0.5 * np.arctan2(s, c), w, h, c, s, sigma)
 
 
 @dataclass
 class CropGrasp:
-    """A grasp found in the crop: pixel grasp in crop coordinates and h* (m, NaN without H)."""
+    """A grasp found in the crop: pixel grasp in crop coordinates, h* (m, NaN without H) and its
+    standard deviation h_sigma (m, NaN when the model predicts none)."""
 
     grasp: PixelGrasp
     h_pred: float
+    h_sigma: float = float("nan")
 
 
 def _window(a: np.ndarray, x: int, y: int, r: int) -> np.ndarray:
@@ -122,8 +136,10 @@ def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = No
         angle = 0.5 * math.atan2(s, c)
         width = float(np.median(_window(maps.width_px, x, y, 1)))
         h = float(np.median(_window(maps.height_m, x, y, 2))) if maps.height_m is not None else float("nan")
+        hs = float(np.median(_window(maps.height_sigma_m, x, y, 2))) if maps.height_sigma_m is not None \
+            else float("nan")
         out.append(CropGrasp(PixelGrasp(float(x), float(y), angle, max(width, 1.0),
-                                        float(np.clip(quality, 0.0, 1.0))), h))
+                                        float(np.clip(quality, 0.0, 1.0))), h, hs))
     return out
 
 
@@ -133,6 +149,7 @@ class RankedGrasp:
 
     depth_m: I_d at the grasp (filtered + inpainted, metres); table_depth_m: d_t there;
     h_pred: h* (m, NaN without a height head); h_meas: h_m (m above the table, NaN if unknown).
+    depth_m is along the network view's axis (fsg.view; the source axis for a plain crop).
     """
 
     rank: int
@@ -143,30 +160,35 @@ class RankedGrasp:
     table_depth_m: float
     primitive: PrimitiveChoice
     world: WorldGrasp | None
+    h_sigma: float = float("nan")  # predicted spread of h* (m, 1 sigma), NaN without one
 
 
-def rank_grasps(maps: GraspMaps, roi: Roi, depth_filled: np.ndarray, intrinsics: CameraIntrinsics,
-                plane: TablePlane, T_world_camera: np.ndarray | None = None,
-                hand: HandConstants = HandConstants(), top_k: int = 5,
-                postprocess: dict | None = None, z_rule: str = "paper") -> list[RankedGrasp]:
-    """Crop maps -> ranked grasps in full-image pixels with heights, primitive and world pose.
+def rank_grasps(maps: GraspMaps, view: NetworkView, depth_view: np.ndarray, plane: TablePlane,
+                T_world_camera: np.ndarray | None = None, hand: HandConstants = HandConstants(), top_k: int = 5,
+                postprocess: dict | None = None, z_rule: str = "paper", use_sigma: bool = True) -> list[RankedGrasp]:
+    """Maps of the network view -> ranked grasps in the uploaded image's pixels with heights,
+    primitive and world pose (Eq. 3 through the view camera, fsg.view: exact for a tilted camera).
 
-    Without a height head (baselines) h* is taken as the measured height, so the primitive
-    follows the depth reading alone.
+    depth_view: filled view depth (m along the view axis). Without a height head (baselines) h* is
+    the measured height, so the primitive follows the depth reading alone; use_sigma=False ignores
+    the height's predicted spread (the ablation).
     """
-    cam = PinholeCamera(intrinsics, T_world_camera if T_world_camera is not None else np.eye(4))
+    vcam = view.view_camera(T_world_camera)
+    vcam_source = view.view_camera()  # view pixels -> source camera frame
     results = []
     for rank, cg in enumerate(detect_grasps(maps, top_k, postprocess), start=1):
         g = cg.grasp
-        xf, yf = g.x + roi.x0, g.y + roi.y0
-        full = PixelGrasp(xf, yf, g.angle, g.width, g.quality)
-        z = float(np.median(_window(depth_filled, int(g.x), int(g.y), 1)))
-        d_t = float(plane.depth_at(intrinsics, xf, yf))
-        h_meas = float(plane.height_of(cam.deproject(xf, yf, z))) if z > 0 else float("nan")
+        z = float(np.median(_window(depth_view, int(g.x), int(g.y), 1)))
+        full = view.grasp_to_source(g, z) if z > 0 else view.grasp_to_source(g, view.camera_height_m)
+        d_t = float(plane.depth_at(view.source, full.x, full.y))
+        h_meas = float(plane.height_of(vcam_source.pixel_to_world(g.x, g.y, z))) if z > 0 else float("nan")
         h_pred = cg.h_pred if math.isfinite(cg.h_pred) else h_meas
         if not math.isfinite(h_pred):
             h_pred = 0.0
-        choice = select_primitive(h_pred, h_meas if math.isfinite(h_meas) else None, hand, z_rule)
-        world = pixel_grasp_to_world(full, z, cam) if (T_world_camera is not None and z > 0) else None
-        results.append(RankedGrasp(rank, full, h_pred, h_meas, z, d_t, choice, world))
+        h_sigma = float(getattr(cg, "h_sigma", float("nan")))
+        sigma = h_sigma if (use_sigma and math.isfinite(h_sigma)) else None
+        choice = select_primitive(h_pred, h_meas if math.isfinite(h_meas) else None, hand, z_rule,
+                                  **({"h_sigma": sigma} if sigma is not None else {}))
+        world = pixel_grasp_to_world(g, z, vcam) if (T_world_camera is not None and z > 0) else None
+        results.append(RankedGrasp(rank, full, h_pred, h_meas, z, d_t, choice, world, h_sigma))
     return results

@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from .geometry import CameraIntrinsics, GeometryError, TablePlane
+from .view import NetworkView
 
 INPUT_SIZE = 300
 DEFAULT_INPUT_SPEC = {
@@ -233,10 +234,12 @@ def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None
 
 @dataclass
 class Preprocessed:
-    """Output of `preprocess_frame`.
+    """Output of `preprocess_frame` / `preprocess_view`.
 
-    net_input: (C, S, S) float32; depth_filled: (S, S) float32 metres (filtered + inpainted crop);
-    depth_filtered_full: (H, W) metres after the spatial/temporal filters (0 invalid); roi: the crop.
+    net_input: (C, S, S) float32; depth_filled: (S, S) float32 metres along the view axis
+    (filtered + inpainted; for a plain crop the source depth); depth_filtered_full: (H, W) metres
+    after the spatial/temporal filters (0 invalid); rgb_crop: the colour image in the view;
+    view: the network view (fsg.view); roi: its plain-crop Roi (x0, y0 of the view's source box).
     """
 
     net_input: np.ndarray
@@ -244,6 +247,7 @@ class Preprocessed:
     depth_filtered_full: np.ndarray
     rgb_crop: np.ndarray | None
     roi: Roi
+    view: NetworkView | None = None
 
 
 @dataclass(frozen=True)
@@ -258,35 +262,70 @@ class FilterConfig:
     temporal_delta: float = 0.02
 
 
-def preprocess_depth(depth_m: np.ndarray, roi: Roi | None = None, filters: FilterConfig = FilterConfig(),
-                     temporal: TemporalFilter | None = None, filter_margin: int = 8) -> tuple[np.ndarray, np.ndarray, Roi]:
-    """The depth half of `preprocess_frame`: (filtered full image, filled crop, roi), metres.
-
-    The spatial filter runs on the crop plus `filter_margin` pixels (all it can influence there)."""
+def _checked_depth(depth_m: np.ndarray) -> np.ndarray:
     d = np.asarray(depth_m, dtype=np.float32)
     if d.ndim != 2:
         raise PreprocessError(f"depth must be 2-D, got shape {d.shape}", "depth")
-    h, w = d.shape
-    roi = check_roi(roi or centred_roi(w, h), w, h)
-    valid = _valid(d)
-    if not valid.any():
+    if not _valid(d).any():
         raise PreprocessError("depth image has no valid pixel", "depth")
+    return d
+
+
+def filter_depth(depth_m: np.ndarray, box: tuple[int, int, int, int] | None = None,
+                 filters: FilterConfig = FilterConfig(), temporal: TemporalFilter | None = None) -> np.ndarray:
+    """Temporal filter (whole frame) then the spatial filter on box = (x0, y0, x1, y1) source pixels
+    (the whole image when None): metres, 0 invalid, a new array."""
+    d = _checked_depth(depth_m)
     if temporal is not None:
         d = temporal(d)
-        valid = _valid(d)
-    full = np.where(valid, d, np.float32(0)).astype(np.float32, copy=False)
+    full = np.where(_valid(d), d, np.float32(0)).astype(np.float32, copy=False)
     if filters.spatial:
-        y0, y1 = max(0, roi.y0 - filter_margin), min(h, roi.y0 + roi.size + filter_margin)
-        x0, x1 = max(0, roi.x0 - filter_margin), min(w, roi.x0 + roi.size + filter_margin)
+        h, w = full.shape
+        x0, y0, x1, y1 = box or (0, 0, w, h)
         full[y0:y1, x0:x1] = spatial_filter(full[y0:y1, x0:x1], filters.spatial_alpha,
                                             filters.spatial_delta, filters.spatial_iterations)
+    return full
+
+
+def view_depth(depth_m: np.ndarray, view: NetworkView, filters: FilterConfig = FilterConfig(),
+               temporal: TemporalFilter | None = None, filter_margin: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """The depth half of `preprocess_view`: (filtered full source depth, filled view depth), metres.
+    The spatial filter runs where the view sees the image plus `filter_margin` px (all it can
+    influence there)."""
+    filtered = filter_depth(depth_m, view.source_bbox(filter_margin), filters, temporal)
+    return filtered, inpaint_depth(view.warp_depth(filtered))
+
+
+def preprocess_view(rgb: np.ndarray | None, depth_m: np.ndarray, view: NetworkView, spec: dict | None = None,
+                    filters: FilterConfig = FilterConfig(), temporal: TemporalFilter | None = None,
+                    filter_margin: int = 8) -> Preprocessed:
+    """Filter the source depth, resample depth and colour into the network view (fsg.view), inpaint
+    and normalise: what training, evaluation and the service feed the network."""
+    filtered, filled = view_depth(depth_m, view, filters, temporal, filter_margin)
+    rgb_v = view.warp_image(np.asarray(rgb)) if rgb is not None else None
+    channels = (spec or DEFAULT_INPUT_SPEC).get("channels", DEFAULT_INPUT_SPEC["channels"])
+    needs_rgb = any(c in ("r", "g", "b") for c in channels)
+    net = normalise_input(rgb_v if needs_rgb else None, filled, spec)
+    return Preprocessed(net, filled, filtered, rgb_v, Roi(view.x0, view.y0, view.size), view)
+
+
+def preprocess_depth(depth_m: np.ndarray, roi: Roi | None = None, filters: FilterConfig = FilterConfig(),
+                     temporal: TemporalFilter | None = None, filter_margin: int = 8) -> tuple[np.ndarray, np.ndarray, Roi]:
+    """The depth half of `preprocess_frame` for a plain crop: (filtered full image, filled crop, roi)."""
+    d = _checked_depth(depth_m)
+    h, w = d.shape
+    roi = check_roi(roi or centred_roi(w, h), w, h)
+    box = (max(0, roi.x0 - filter_margin), max(0, roi.y0 - filter_margin),
+           min(w, roi.x0 + roi.size + filter_margin), min(h, roi.y0 + roi.size + filter_margin))
+    full = filter_depth(d, box, filters, temporal)
     return full, inpaint_depth(crop(full, roi)), roi
 
 
 def preprocess_frame(rgb: np.ndarray | None, depth_m: np.ndarray, roi: Roi | None = None,
                      spec: dict | None = None, filters: FilterConfig = FilterConfig(),
                      temporal: TemporalFilter | None = None, filter_margin: int = 8) -> Preprocessed:
-    """Filter, crop, inpaint and normalise one frame (full image in, network input out)."""
+    """Filter, crop, inpaint and normalise one frame for a plain-crop model (full image in, network
+    input out); metric models go through `preprocess_view`."""
     full, filled, roi = preprocess_depth(depth_m, roi, filters, temporal, filter_margin)
     rgb_crop = crop(np.asarray(rgb), roi) if rgb is not None else None
     net = normalise_input(rgb_crop, filled, spec)

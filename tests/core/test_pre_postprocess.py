@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 from fsg.geometry import D435_640x480, TablePlane, angle_difference
+from fsg.view import crop_view
 from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
 from fsg.preprocess import (
     PreprocessError,
@@ -117,11 +118,11 @@ def test_detect_and_rank_grasps():
     assert found[1].grasp.quality < top.quality
     depth = np.full((300, 300), 1.0, np.float32)
     depth[75:85, 115:125] = 0.95
-    roi = Roi(170, 90)
     T = np.eye(4)
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])
     T[2, 3] = 1.0
-    ranked = rank_grasps(maps, roi, depth, D435_640x480, TablePlane((0, 0, -1), 1.0), T, top_k=1)
+    plane = TablePlane((0, 0, -1), 1.0)
+    ranked = rank_grasps(maps, crop_view(D435_640x480, 170, 90, 300, plane), depth, plane, T, top_k=1)
     g = ranked[0]
     assert (g.grasp.x, g.grasp.y) == (290, 170)  # full-image coordinates
     assert g.h_meas == pytest.approx(0.05, abs=1e-4) and g.primitive.primitive == 2

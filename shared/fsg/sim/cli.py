@@ -1,7 +1,9 @@
 """`fsg data ...`: generate, preview and measure synthetic fuzzy-depth datasets.
 
-    fsg data generate --out DIR --scenes N --split train|test --seed S [--sensor fuzzy|ideal|stereo]
-                      [--clutter K] [--shard-size 50] [--workers 1]
+    fsg data generate --out DIR --scenes N --split train|test|holdout --seed S
+                      [--sensor fuzzy|ideal|stereo|mix] [--world fixed|random] [--clutter K]
+                      [--camera-height M] [--tilt DEG] [--table KIND] [--objects-file FILE]
+                      [--shard-size 50] [--workers 1]
     fsg data preview DIR --out PNG [--scenes 8]
     fsg data stats DIR [--json PATH] [--max-scenes N]
 
@@ -18,9 +20,14 @@ def _generate(args) -> int:
     from .dataset import DatasetError, generate
 
     try:
+        overrides = {k: v for k, v in (("height_m", args.camera_height), ("tilt_deg", args.tilt),
+                                       ("table", args.table)) if v is not None}
+        if overrides and args.world == "random":
+            raise DatasetError("--camera-height, --tilt and --table change the fixed world; the random world draws them")
         r = generate(args.out, args.scenes, split=args.split, seed=args.seed, sensor=args.sensor,
                      clutter=args.clutter, shard_size=args.shard_size, workers=args.workers,
-                     compress=not args.no_compress, progress=not args.quiet)
+                     compress=not args.no_compress, progress=not args.quiet, world=args.world,
+                     overrides=overrides or None, objects_file=args.objects_file)
     except DatasetError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -79,11 +86,21 @@ def register(subparsers) -> None:
     g = sub.add_parser("generate", help="render, label and write a dataset (resumable, deterministic)")
     g.add_argument("--out", required=True, help="output directory")
     g.add_argument("--scenes", type=_positive, required=True, help="number of scenes")
-    g.add_argument("--split", choices=("train", "test"), default="train", help="object split")
+    g.add_argument("--split", choices=("train", "test", "holdout"), default="train",
+                   help="object split: train, test (unseen objects of trained families), holdout (families never trained on)")
     g.add_argument("--seed", type=int, default=0, help="dataset seed (scene i uses (seed, i))")
-    g.add_argument("--sensor", choices=("fuzzy", "ideal", "stereo"), default="fuzzy",
+    g.add_argument("--sensor", choices=("fuzzy", "ideal", "stereo", "mix"), default="fuzzy",
                    help="fuzzy: D435-like depth artefacts (parametric); ideal: true depth (same RGB); "
-                        "stereo: rendered IR dot-pattern pair + OpenCV SGBM (physically based, slower)")
+                        "stereo: rendered IR dot-pattern pair + OpenCV SGBM (physically based, slower); "
+                        "mix: per scene 40%% stereo, else the parametric model with drawn parameters (--world random)")
+    g.add_argument("--world", choices=("fixed", "random"), default="fixed",
+                   help="fixed: the layout's camera (1.0 m, straight down, D435) and light; random: camera, "
+                        "intrinsics, tilt, light, table and sensor drawn per scene (fsg.sim.randomise)")
+    g.add_argument("--camera-height", type=float, default=None, help="fixed world: camera height above the table (m)")
+    g.add_argument("--tilt", type=float, default=None, help="fixed world: camera tilt off the vertical (deg)")
+    g.add_argument("--table", default=None, help="fixed world: table kind (grey, white, black, wood, green_mat, "
+                                                 "red_checker = never in the random world)")
+    g.add_argument("--objects-file", default=None, help="YAML/JSON list of user objects instead of the split's")
     g.add_argument("--clutter", type=_positive, default=1, help="up to K objects per scene (1 = isolated)")
     g.add_argument("--shard-size", type=_positive, default=50, help="scenes per shard")
     g.add_argument("--workers", type=_positive, default=1, help="worker processes")

@@ -221,8 +221,9 @@ def table_depth_image(plane, intrinsics) -> np.ndarray:
 
 def scene_grasps(frame, cfg: LabelConfig | None = None) -> GraspLabels:
     """Labels of every visible object of a `SimFrame` (true geometry: depth_ideal, seg)."""
-    table_depth = table_depth_image(frame.table_plane, frame.camera.intrinsics)
-    height = np.clip(table_depth - frame.depth_ideal, 0.0, None)
+    vv, uu = np.mgrid[0:frame.depth_ideal.shape[0], 0:frame.depth_ideal.shape[1]]
+    pts = frame.camera.deproject(uu, vv, frame.depth_ideal)  # heights along the table normal: any tilt
+    height = np.clip(frame.table_plane.height_of(pts), 0.0, None).astype(np.float32)
     return concat_labels([object_grasps(o.body_id, frame.seg, height, frame.depth_ideal, frame.camera, cfg)
                           for o in frame.objects])
 

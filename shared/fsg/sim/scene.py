@@ -33,6 +33,7 @@ BASKET_WALL_T = 0.01
 CAMERA_POS = (0.0, 0.0, 1.0)
 NEAR, FAR = 0.05, 3.0
 SENSORS = ("fuzzy", "ideal", "stereo")
+DEFAULT_LIGHT = {"direction": (0.3, 0.2, 1.0), "ambient": 0.55, "diffuse": 0.45, "specular": 0.05, "shadow": 0}
 
 
 def default_camera(height: float = CAMERA_POS[2], intrinsics: CameraIntrinsics = D435_640x480) -> PinholeCamera:
@@ -147,7 +148,41 @@ class SimWorld:
         self.table_id = self._build_table()
         self.basket_id = self._build_basket()
         self.table_rgb = np.array([0.55, 0.45, 0.35])
+        self.table_kind: str | None = None
+        self.light = dict(DEFAULT_LIGHT)
+        self.draw = None  # the WorldDraw of a randomised scene (fsg.sim.randomise), else None
         self.new_table_appearance()
+
+    def set_camera(self, camera: PinholeCamera) -> None:
+        """Render from another camera (intrinsics and pose) from now on."""
+        self.camera = camera
+        self._proj = projection_matrix(camera.intrinsics).T.flatten().tolist()  # column-major
+        self._view = view_matrix(camera).T.flatten().tolist()
+        self.__dict__.pop("_table_depth", None)
+
+    def apply_draw(self, draw) -> None:
+        """Take a randomised scene's camera, table, light and sensor (fsg.sim.randomise.WorldDraw);
+        None restores the layout's camera, light and the default sensor models."""
+        from . import randomise
+
+        self.draw = draw
+        if draw is None:
+            self.set_camera(default_camera())
+            self.light = dict(DEFAULT_LIGHT)
+            self.sensor_config = SensorConfig()
+            self.stereo_config = None
+            return
+        T = randomise.camera_pose(draw.height_m, draw.tilt_deg, draw.tilt_azimuth_deg, draw.roll_deg, draw.aim_xy_m)
+        self.set_camera(PinholeCamera(draw.camera_intrinsics, T))
+        if draw.table is not None:
+            self.table_rgb = np.asarray(draw.table_rgb, float)
+            self.table_kind = draw.table
+        self.light = dict(draw.light)
+        if draw.sensor not in SENSORS:
+            raise ValueError(f"draw sensor must be one of {SENSORS}, got {draw.sensor!r}")
+        self.sensor = draw.sensor
+        self.sensor_config = randomise.sensor_config(draw)
+        self.stereo_config = randomise.stereo_config(draw) if draw.sensor == "stereo" else None
 
     def reset(self) -> None:
         """Empty the physics world and rebuild table and basket (bit-identical scenes per seed).
@@ -210,6 +245,7 @@ class SimWorld:
                             [0.70, 0.60, 0.45]])
         self.table_rgb = np.clip(choices[int(rng.integers(len(choices)))] + rng.uniform(-0.06, 0.06, 3), 0, 1)
         self._texture_seed = int(rng.integers(2**31))
+        self.table_kind = None
 
     # ------------------------------------------------------------------ objects
     def _shapes(self, spec: ObjectSpec) -> tuple[int, int]:
@@ -365,8 +401,9 @@ class SimWorld:
             view_matrix(PinholeCamera(k, T_world_camera)).T.flatten().tolist()
         _, _, rgba, buf, seg = pb.getCameraImage(
             k.width, k.height, viewMatrix=view, projectionMatrix=self._proj,
-            renderer=pb.ER_TINY_RENDERER, shadow=0, lightDirection=(0.3, 0.2, 1.0),
-            lightAmbientCoeff=0.55, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
+            renderer=pb.ER_TINY_RENDERER, shadow=int(self.light["shadow"]),
+            lightDirection=tuple(self.light["direction"]), lightAmbientCoeff=self.light["ambient"],
+            lightDiffuseCoeff=self.light["diffuse"], lightSpecularCoeff=self.light["specular"],
             physicsClientId=self.client)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[..., :3]
         depth = depth_buffer_to_metres(np.asarray(buf, dtype=np.float32).reshape(k.height, k.width))
@@ -379,10 +416,14 @@ class SimWorld:
         rgb, depth_ideal, seg = self.render()
         static = (self.table_id, self.basket_id)
         materials = {b: s.material for b, s in self._specs.items()}
-        tex = table_texture(depth_ideal.shape, self.table_rgb, self._texture_seed)
+        tex = table_texture(depth_ideal.shape, self.table_rgb, self._texture_seed, self.table_kind)
         rgb = composite_rgb(rgb, depth_ideal, seg, materials, self.camera.intrinsics, rng,
                             table_id=self.table_id, table_image=tex, cfg=self.sensor_config,
                             tints={b: s.rgba for b, s in self._specs.items()})
+        if self.draw is not None:
+            from .randomise import camera_effects
+
+            rgb = camera_effects(rgb, self.draw)
         if self.sensor == "fuzzy":
             depth = fuzzy_depth(depth_ideal, seg, materials, rng, self.sensor_config,
                                 intrinsics=self.camera.intrinsics, table_depth=self.table_depth_image())
@@ -393,8 +434,7 @@ class SimWorld:
         seg_out = seg.copy()
         seg_out[~np.isin(seg, list(self._specs))] = -1  # table, basket, a robot in view: background
         objs = []
-        plane_depth = self.table_depth_image()
-        height = (plane_depth - depth_ideal)  # exact for a camera looking straight down
+        height = self.height_image(depth_ideal)
         for b, spec in self._specs.items():
             m = seg_out == b
             n = int(m.sum())
@@ -415,6 +455,10 @@ class SimWorld:
                               self.table_depth_image(), rng, cfg)
         self.last_ir_pair = (left, right)
         return sgbm_depth(left, right, self.camera.intrinsics, cfg)
+
+    def height_image(self, depth: np.ndarray) -> np.ndarray:
+        """Height (m) above the table z = 0 of every pixel's point at `depth` (m along the axis)."""
+        return table_height_image(self.camera, depth)
 
     def table_depth_image(self) -> np.ndarray:
         """Depth (m) of the table plane z = 0 at every pixel, float32 (H, W)."""
@@ -437,6 +481,12 @@ class SimWorld:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def table_height_image(camera: PinholeCamera, depth: np.ndarray) -> np.ndarray:
+    """Height (m, float32) above the world plane z = 0 of each pixel's point at `depth` (m)."""
+    vv, uu = np.mgrid[0:depth.shape[0], 0:depth.shape[1]]
+    return _plane_world_to_camera(camera).height_of(camera.deproject(uu, vv, depth)).astype(np.float32)
 
 
 def _plane_world_to_camera(camera: PinholeCamera) -> TablePlane:

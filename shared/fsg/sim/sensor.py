@@ -286,20 +286,32 @@ def _erf_approx(x: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- RGB
 
-def table_texture(shape, rgb, seed: int) -> np.ndarray:
-    """A procedural table-top image (H, W, 3) float32 in 0..1: base colour, grain and blotches."""
+def table_texture(shape, rgb, seed: int, kind: str | None = None) -> np.ndarray:
+    """A procedural table-top image (H, W, 3) float32 in 0..1: base colour, grain and blotches;
+    kind "green_mat" adds a cutting mat's grid lines, "red_checker" a printed checker pattern
+    (the out-of-distribution table), others (wood, grey, ...) streaks half of the time."""
     rng = np.random.default_rng(seed)
     h, w = int(shape[0]), int(shape[1])
     base = np.asarray(rgb, np.float32)
     grain = smooth_noise((h, w), 3.0, rng) * 0.025
     blot = smooth_noise((h, w), 50.0, rng) * 0.05
-    if rng.uniform() < 0.5:  # wood-like streaks along x
+    if rng.uniform() < 0.5 and kind not in ("green_mat", "red_checker"):  # wood-like streaks along x
         streak = cv2.resize(rng.standard_normal((h // 2 + 1, 1)).astype(np.float32), (w, h),
                             interpolation=cv2.INTER_LINEAR) * 0.04
     else:
         streak = np.zeros((h, w), np.float32)
     lum = 1.0 + grain + blot + streak
-    return np.clip(base[None, None, :] * lum[..., None], 0.0, 1.0).astype(np.float32)
+    img = base[None, None, :] * lum[..., None]
+    vv, uu = np.mgrid[0:h, 0:w]
+    if kind == "green_mat":
+        step = int(rng.integers(18, 40))
+        lines = ((uu % step) < 1) | ((vv % step) < 1)
+        img[lines] = img[lines] * 0.4 + 0.55
+    elif kind == "red_checker":
+        step = int(rng.integers(24, 60))
+        light = ((uu // step + vv // step) % 2) == 0
+        img[light] = img[light] * 0.25 + 0.7
+    return np.clip(img, 0.0, 1.0).astype(np.float32)
 
 
 def _env_light(r: np.ndarray, seed: int) -> np.ndarray:

@@ -7,23 +7,28 @@ import logging
 import sys
 from pathlib import Path
 
+from fsg.ort_session import add_runtime_args
+
 log = logging.getLogger(__name__)
 MODEL_CHOICES = ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")
 
 
 def _train(args) -> int:
     from .datasets import load_samples_cached
-    from .trainer import TrainConfig, train
+    from .trainer import TrainConfig, resumed_command, train
 
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
     cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       seed=args.seed, val_fraction=args.val_fraction, patience=args.patience,
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
-                      max_minutes=args.max_minutes, height_loss_weight=args.height_weight)
-    summary = train(samples, cfg, args.out)
+                      max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
+                      height_nll_weight=args.height_nll_weight)
     import shlex
 
-    summary["command"] = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
+    cmd = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
+    cmd = resumed_command(args.out, cmd) if args.resume else cmd  # every session of a resumed run
+    summary = train(samples, cfg, args.out, resume=args.resume)
+    summary["command"] = cmd
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps({k: v for k, v in summary.items() if k != "history"}, indent=1))
     return 0
@@ -59,9 +64,13 @@ def _eval(args) -> int:
     from .datasets import load_samples_cached
     from .evaluate import evaluate_model, format_table, load_card
 
+    from fsg.view import card_resolution
+
     card = load_card(args.model, args.card)
-    samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
-    metrics = evaluate_model(args.model, samples, card, threads=args.threads)
+    samples = load_samples_cached(args.data, args.format, args.limit, args.cache,
+                                  resolution_m=card_resolution(card.get("input")))
+    metrics = evaluate_model(args.model, samples, card, threads=args.threads, provider=args.provider,
+                             precision=args.precision)
     print(format_table(card.get("name", Path(args.model).stem), metrics))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -81,7 +90,7 @@ def register(subparsers) -> None:
     p.add_argument("--model", required=True, choices=MODEL_CHOICES)
     _data_args(p)
     p.add_argument("--out", required=True, help="output directory (checkpoints, history)")
-    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--epochs", type=int, default=30, help="epoch limit of the run (all sessions together)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--seed", type=int, default=0)
@@ -89,9 +98,15 @@ def register(subparsers) -> None:
     p.add_argument("--patience", type=int, default=6, help="early stopping: epochs without val improvement")
     p.add_argument("--train-crop", type=int, default=160, help="training window (px) of the 300 px input")
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--max-minutes", type=float, default=None, help="stop after the epoch that passes this")
+    p.add_argument("--max-minutes", type=float, default=None,
+                   help="time cap of this invocation: stop after the epoch that passes it (last.pt kept)")
     p.add_argument("--no-bf16", action="store_true", help="train in float32 instead of bf16 autocast")
     p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss")
+    p.add_argument("--height-nll-weight", type=float, default=1.0,
+                   help="weight of the height log-variance's Gaussian NLL (fsg)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in OUT from OUT/last.pt (same settings; --epochs, --max-minutes, "
+                        "--threads, --patience may change)")
     p.set_defaults(func=_train)
 
     p = subparsers.add_parser("export", help="fold DO-Conv, export a checkpoint to ONNX, check parity")
@@ -106,6 +121,7 @@ def register(subparsers) -> None:
     _data_args(p)
     p.add_argument("--json", default=None, help="write the metrics here")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    add_runtime_args(p, "cpu", "fp32")  # default: the reference the cards' metrics were measured on
     p.set_defaults(func=_eval)
 
     _register_release(subparsers)

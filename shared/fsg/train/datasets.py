@@ -30,8 +30,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from fsg.geometry import GraspRectangle
-from fsg.preprocess import Roi, preprocess_frame
+from fsg.geometry import CameraIntrinsics, GraspRectangle
+from fsg.preprocess import Roi, preprocess_view
+from fsg.view import DEFAULT_GROUND_RESOLUTION_M, NetworkView, crop_view
 
 log = logging.getLogger(__name__)
 CROP_X0, CROP_Y0, CROP_SIZE = 170, 90, 300
@@ -56,6 +57,7 @@ class GraspSample:
     object_ids: list[int] = field(default_factory=list)
     height_map_m: np.ndarray | None = None
     scene_id: str = ""
+    intrinsics: CameraIntrinsics | None = None  # of the network view (None: D435 crop at 170, 90)
 
 
 def shift_rects(rects: Iterable[GraspRectangle], dx: float, dy: float, scale: float = 1.0) -> list[GraspRectangle]:
@@ -63,22 +65,36 @@ def shift_rects(rects: Iterable[GraspRectangle], dx: float, dy: float, scale: fl
     return [GraspRectangle((r.points - np.array([dx, dy])) * scale) for r in rects]
 
 
+def sample_from_view(rgb: np.ndarray | None, depth_m: np.ndarray, rects_full: list[GraspRectangle],
+                     view: NetworkView, **kw) -> GraspSample:
+    """Full-frame RGB-D + rectangles (full-image pixels) -> a GraspSample in the network view
+    (fsg.view: a plain crop or the metric, rectified view), pre-processed as the service does."""
+    pre = preprocess_view(rgb, depth_m, view, spec={"channels": ["depth"]})
+    rgb_v = None if rgb is None else np.ascontiguousarray(pre.rgb_crop)
+    rects = [GraspRectangle(p) for p in view.rects_to_view(np.array([r.points for r in rects_full]))] \
+        if rects_full else []
+    return GraspSample(rgb_v, pre.depth_filled.astype(np.float32), rects, intrinsics=view.intrinsics, **kw)
+
+
 def sample_from_frame(rgb: np.ndarray | None, depth_m: np.ndarray, rects_full: list[GraspRectangle],
-                      roi: Roi = SIM_ROI, **kw) -> GraspSample:
-    """Full-frame RGB-D + rectangles (full-image pixels) -> a GraspSample in the crop frame."""
-    pre = preprocess_frame(rgb, depth_m, roi=roi, spec={"channels": ["depth"]})
-    rgb_crop = None if rgb is None else np.ascontiguousarray(pre.rgb_crop)
-    return GraspSample(rgb_crop, pre.depth_filled.astype(np.float32),
-                       shift_rects(rects_full, roi.x0, roi.y0), **kw)
+                      roi: Roi = SIM_ROI, intrinsics: CameraIntrinsics | None = None, **kw) -> GraspSample:
+    """Full-frame RGB-D + rectangles (full-image pixels) -> a GraspSample in the plain crop `roi`."""
+    from fsg.geometry import D435_640x480
+
+    h, w = np.asarray(depth_m).shape[:2]
+    k = intrinsics or CameraIntrinsics(D435_640x480.fx, D435_640x480.fy, D435_640x480.cx, D435_640x480.cy, w, h)
+    return sample_from_view(rgb, depth_m, rects_full, crop_view(k, roi.x0, roi.y0, roi.size), **kw)
 
 
 # ----------------------------------------------------------------------------- synthetic (fsg.sim)
 
-def iter_synthetic(data_dir: str | Path, limit: int | None = None) -> Iterator[GraspSample]:
-    """Samples of a dataset written by `fsg data generate` (read with fsg.sim.dataset)."""
+def iter_synthetic(data_dir: str | Path, limit: int | None = None,
+                   resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> Iterator[GraspSample]:
+    """Samples of a dataset written by `fsg data generate` (read with fsg.sim.dataset) in the
+    metric view at resolution_m (m/px; None: the plain centred crop)."""
     from . import sim_adapter
 
-    yield from sim_adapter.iter_samples(data_dir, limit)
+    yield from sim_adapter.iter_samples(data_dir, limit, resolution_m)
 
 
 # ----------------------------------------------------------------------------- Cornell
@@ -199,21 +215,26 @@ def detect_format(data_dir: str | Path) -> str:
     return "synthetic"
 
 
-def iter_dataset(data_dir: str | Path, fmt: str = "auto", limit: int | None = None) -> Iterator[GraspSample]:
+def iter_dataset(data_dir: str | Path, fmt: str = "auto", limit: int | None = None,
+                 resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> Iterator[GraspSample]:
+    """Samples of a dataset; synthetic scenes in the metric view at resolution_m (m/px, None: the
+    plain crop); Cornell and Jacquard (no camera model) always as plain crops."""
     if not Path(data_dir).exists():
         raise FileNotFoundError(f"data directory {data_dir} does not exist")
     fmt = detect_format(data_dir) if fmt == "auto" else fmt
     readers = {"synthetic": iter_synthetic, "cornell": iter_cornell, "jacquard": iter_jacquard}
     if fmt not in readers:
         raise ValueError(f"data format must be one of {sorted(readers)} or auto, got {fmt!r}")
+    if fmt == "synthetic":
+        return iter_synthetic(data_dir, limit, resolution_m)
     return readers[fmt](data_dir, limit)
 
 
 def load_samples(data_dir: str | Path, fmt: str = "auto", limit: int | None = None,
-                 progress: bool = True) -> list[GraspSample]:
+                 progress: bool = True, resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> list[GraspSample]:
     from tqdm import tqdm
 
-    it = iter_dataset(data_dir, fmt, limit)
+    it = iter_dataset(data_dir, fmt, limit, resolution_m)
     total = limit
     if total is None and detect_format(data_dir) == "synthetic" and fmt in ("auto", "synthetic"):
         try:
@@ -245,11 +266,13 @@ def load_cache(path: str | Path) -> list[GraspSample]:
         return pickle.load(f)
 
 
-def load_samples_cached(data_dir, fmt="auto", limit=None, cache: str | Path | None = None) -> list[GraspSample]:
+def load_samples_cached(data_dir, fmt="auto", limit=None, cache: str | Path | None = None,
+                        resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> list[GraspSample]:
+    """`load_samples`, through a pickle cache at `cache` (made if missing; one cache per resolution)."""
     if cache is not None and Path(cache).exists():
         log.info("using pre-processed cache %s", cache)
         return load_cache(cache)
-    samples = load_samples(data_dir, fmt, limit)
+    samples = load_samples(data_dir, fmt, limit, resolution_m=resolution_m)
     if cache is not None:
         save_cache(samples, cache)
     return samples

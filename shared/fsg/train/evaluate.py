@@ -16,7 +16,8 @@ Metrics (per scene, on its crop):
   rank_grasps uses h_m as h* then). height_median_ae_mm: the median, robust to the depth
   outliers (specular spikes up to metres behind the surface) that dominate the baselines' mean.
 - per_class: the same per object category (a scene counts in every category of its objects).
-- inference_ms: mean onnxruntime time of one (1, C, 300, 300) forward pass.
+- inference_ms: median onnxruntime time of one (1, C, 300, 300) forward pass, on the execution
+  provider and precision given (fsg.ort_session; `provider`, `precision` in the result: what ran).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fsg.geometry import D435_640x480, GeometryError, grasp_match, measured_height
+from fsg.ort_session import card_bf16_parity, make_session
 from fsg.postprocess import decode_outputs, detect_grasps
 from fsg.preprocess import PreprocessError, ensure_plane, normalise_input
 
@@ -51,10 +53,7 @@ def load_card(model_path: str | Path, card_path: str | Path | None = None) -> di
     p = Path(card_path) if card_path else Path(model_path).with_suffix(".json")
     if p.exists():
         return json.loads(p.read_text())
-    import onnxruntime as ort
-
-    sess = ort.InferenceSession(str(model_path), providers=["CPUExecutionProvider"])
-    c = sess.get_inputs()[0].shape[1]
+    c = make_session(model_path, "cpu").session.get_inputs()[0].shape[1]
     channels = ["depth", "r", "g", "b"] if c == 4 else ["depth"]
     return {"input": {"size": 300, "channels": channels,
                       "normalisation": {"depth": "subtract_mean_clip", "depth_clip": 1.0,
@@ -62,19 +61,11 @@ def load_card(model_path: str | Path, card_path: str | Path | None = None) -> di
             "output": {"width_scale_px": 150.0, "height_scale_m": 0.2}, "postprocess": {}}
 
 
-def _session(path, threads):
-    import onnxruntime as ort
-
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), sess_options=so, providers=["CPUExecutionProvider"])
-
-
 def measured_height_in_crop(depth: np.ndarray, x: float, y: float, crop_x0: int = CROP_X0,
-                            crop_y0: int = CROP_Y0) -> float:
-    """h_m (metres) at crop pixel (x, y): RANSAC table plane of the crop (D435 intrinsics)."""
-    intr = D435_640x480.cropped(crop_x0, crop_y0, depth.shape[1], depth.shape[0])
+                            crop_y0: int = CROP_Y0, intrinsics=None) -> float:
+    """h_m (metres) at view pixel (x, y): RANSAC table plane of the view's depth, with the view's
+    intrinsics (default: the D435 crop at crop_x0, crop_y0)."""
+    intr = intrinsics or D435_640x480.cropped(crop_x0, crop_y0, depth.shape[1], depth.shape[0])
     try:
         plane = ensure_plane(depth, intr, None)
         return measured_height(depth, intr, plane, x, y)
@@ -104,7 +95,7 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
         if sample.heights_m is not None:
             h = best.h_pred
             if not math.isfinite(h):
-                h = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y)
+                h = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y, intrinsics=sample.intrinsics)
             err = abs(h - float(sample.heights_m[j])) if math.isfinite(h) else float("nan")
     return SceneResult(sample.scene_id, top1, top5, err, cats)
 
@@ -128,11 +119,13 @@ def summarise(results: list[SceneResult]) -> dict:
 
 
 def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dict | None = None,
-                   threads: int = 2, progress: bool = True) -> dict:
+                   threads: int = 2, progress: bool = True, provider: str = "cpu", precision: str = "fp32") -> dict:
+    """Metrics of the module docstring; `provider` / `precision` as fsg.ort_session.make_session."""
     from tqdm import tqdm
 
     card = card or load_card(model_path)
-    sess = _session(model_path, threads)
+    sess, provider, precision = make_session(model_path, provider, precision, threads,
+                                             bf16_parity=card_bf16_parity(card))
     names = [o.name for o in sess.get_outputs()]
     spec = card["input"]
     uses_rgb = any(c in ("r", "g", "b") for c in spec["channels"])
@@ -147,6 +140,7 @@ def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dic
     out = summarise(results)
     out["inference_ms"] = float(np.median(times) * 1000) if times else None
     out["onnxruntime_threads"] = threads
+    out["provider"], out["precision"] = provider, precision
     return out
 
 

@@ -1,7 +1,9 @@
-"""fsg.sim.dataset scenes -> GraspSample (centred 300 x 300 crop at x0 = 170, y0 = 90).
+"""fsg.sim.dataset scenes -> GraspSample in the network view of the scene's camera.
 
-Uses the scene's fuzzy sensor depth (what the camera reports) through the service's
-pre-processing; rectangles come in full-image pixels and are shifted into the crop; heights are
+The view (fsg.view.network_view) is the metric, rectified one at `resolution_m` m/px centred on
+the image centre (the camera aims at the workspace), or with resolution_m=None the plain centred
+300 x 300 crop of the old cards. Uses the scene's sensor depth (what the camera reports) through the
+service's pre-processing; rectangles come in full-image pixels and are mapped into the view; heights are
 the true object height at each grasp (`grasp_heights`, metres above the table); categories are
 those of the grasped object (`objects[grasp_object]["categories"]`).
 """
@@ -15,16 +17,21 @@ import numpy as np
 
 from fsg.geometry import GraspRectangle
 
-from .datasets import SIM_ROI, GraspSample, sample_from_frame
+from fsg.view import DEFAULT_GROUND_RESOLUTION_M, network_view
+
+from .datasets import GraspSample, sample_from_view
 
 
-def scene_to_sample(scene: dict) -> GraspSample:
+def scene_to_sample(scene: dict, resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> GraspSample:
     rects = [GraspRectangle(np.asarray(p, np.float64)) for p in scene["rects"]]
     objs = scene["objects"]
     by_index = {int(o["index"]): o for o in objs}
     gobj = [int(i) for i in np.asarray(scene["grasp_object"]).ravel()]
     cats = [tuple(by_index[i]["categories"]) if i in by_index else () for i in gobj]
-    sample = sample_from_frame(scene["rgb"], scene["depth"], rects, SIM_ROI,
+    from fsg.sim.dataset import scene_camera, scene_table_plane
+
+    view = network_view(scene_camera(scene).intrinsics, scene_table_plane(scene), 300, resolution_m)
+    sample = sample_from_view(scene["rgb"], scene["depth"], rects, view,
                                heights_m=[float(h) for h in np.asarray(scene["grasp_heights"]).ravel()],
                                categories=cats, object_ids=gobj,
                                scene_id=f"{scene.get('split', '')}{int(scene['scene_index'])}")
@@ -33,10 +40,11 @@ def scene_to_sample(scene: dict) -> GraspSample:
     return sample
 
 
-def iter_samples(data_dir: str | Path, limit: int | None = None) -> Iterator[GraspSample]:
+def iter_samples(data_dir: str | Path, limit: int | None = None,
+                 resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> Iterator[GraspSample]:
     from fsg.sim.dataset import load_dataset
 
     ds = load_dataset(data_dir)
     n = len(ds) if limit is None else min(limit, len(ds))
     for i in range(n):
-        yield scene_to_sample(ds[i])
+        yield scene_to_sample(ds[i], resolution_m)
