@@ -1,13 +1,15 @@
 """Networks: shapes, heads, DO-Conv folding exactness, ONNX export parity."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
-from fsg.model import MODEL_NAMES, DOConv2d, architecture_summary, build_model, fold_doconv, has_doconv
+from fsg.model import LOGVAR_MAX, LOGVAR_MIN, MODEL_NAMES, DOConv2d, architecture_summary, build_model, fold_doconv, has_doconv
 from fsg.model.export import check_parity, export_onnx, export_random_model, onnx_session, parity
 
 
-@pytest.mark.parametrize("name,cin,heads", [("fsg", 4, 5), ("ggcnn2-rgbd", 4, 4), ("ggcnn2-depth", 1, 4)])
+@pytest.mark.parametrize("name,cin,heads", [("fsg", 4, 6), ("ggcnn2-rgbd", 4, 4), ("ggcnn2-depth", 1, 4)])
 def test_shapes_and_heads(name, cin, heads):
     m = build_model(name).eval()
     with torch.no_grad():
@@ -87,9 +89,54 @@ def test_export_random_model_interface(tmp_path):
     p = export_random_model("fsg", tmp_path / "r.onnx", seed=3)
     sess = onnx_session(p)
     names = [o.name for o in sess.get_outputs()]
-    assert names == ["quality", "cos2", "sin2", "width", "height"]
+    assert names == ["quality", "cos2", "sin2", "width", "height", "height_logvar"]
     out = dict(zip(names, sess.run(None, {"input": np.zeros((1, 4, 300, 300), np.float32)})))
     assert 0 <= out["width"].min() and out["width"].max() <= 1
+
+
+def test_height_logvar_clamped_in_eval_linear_in_training():
+    m = build_model("fsg")
+    with torch.no_grad():
+        m.heads["height_logvar"].bias.fill_(-40.0)  # far below the eval range
+        x = torch.randn(1, 4, 64, 64)
+        lv_train = m.train()(x)[-1]
+        lv_eval = m.eval()(x)[-1]
+    assert lv_train.max() < LOGVAR_MIN and torch.all(lv_eval == LOGVAR_MIN)
+    with torch.no_grad():
+        m.heads["height_logvar"].bias.fill_(40.0)
+        assert torch.all(m.eval()(x)[-1] == LOGVAR_MAX)
+
+
+def test_exported_sigma_decodes_through_onnxruntime(tmp_path):
+    """The card's output section, a real exported FSG model in onnxruntime, the service's decoder."""
+    from fsg.postprocess import decode_outputs, detect_grasps
+    from fsg.train.cards import base_card
+
+    torch.manual_seed(4)
+    m = build_model("fsg")
+    with torch.no_grad():
+        m.heads["height_logvar"].bias.fill_(-6.0)  # sigma about 0.2 m * exp(-3) = 10 mm
+    path = export_onnx(m, tmp_path / "fsg.onnx")
+    card = base_card("fsg")
+    assert card["output"]["height_sigma"] == "logvar_normalised" and "height_logvar" in card["output"]["maps"]
+    assert base_card("ggcnn2-rgbd")["output"]["height_sigma"] is None
+    x = np.random.default_rng(1).standard_normal((1, 4, 300, 300)).astype(np.float32)
+    assert check_parity(m, path, x)["height_logvar"] < 1e-4
+    sess = onnx_session(path)
+    out = dict(zip([o.name for o in sess.get_outputs()], sess.run(None, {"input": x})))
+    maps = decode_outputs(out, card["output"])
+    np.testing.assert_allclose(maps.height_sigma_m, np.exp(0.5 * out["height_logvar"][0, 0]) * 0.2, rtol=1e-6)
+    g = detect_grasps(maps, top_k=1)[0]
+    x0, y0 = int(g.grasp.x), int(g.grasp.y)
+    win = maps.height_sigma_m[max(0, y0 - 2):y0 + 3, max(0, x0 - 2):x0 + 3]  # the 5 x 5 window, as for h*
+    assert g.h_sigma == pytest.approx(float(np.median(win)))
+    assert 0.001 < g.h_sigma < 0.05
+    # a card that declares no sigma output ignores the map; an unknown encoding is refused
+    assert decode_outputs(out, {**card["output"], "height_sigma": None}).height_sigma_m is None
+    no_head = decode_outputs({k: v for k, v in out.items() if k != "height_logvar"})
+    assert no_head.height_sigma_m is None and math.isnan(detect_grasps(no_head, top_k=1)[0].h_sigma)
+    with pytest.raises(ValueError, match="height_sigma"):
+        decode_outputs(out, {**card["output"], "height_sigma": "std_metres"})
 
 
 def test_parity_reports_every_map(tmp_path):

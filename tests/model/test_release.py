@@ -44,3 +44,25 @@ def test_release_writes_onnx_and_card(tmp_path, capsys):
     rc = main(["eval", "--model", str(tmp_path / "models" / "ggcnn2-rgbd.onnx"), "--data", str(tmp_path / "test"),
                "--json", str(tmp_path / "m.json"), "--threads", "1"])
     assert rc == 0 and json.loads((tmp_path / "m.json").read_text())["scenes"] == 2
+
+
+def test_release_fsg_resume_card_records_sigma_output_and_stop(tmp_path):
+    """fsg release for 1 epoch, then --resume to 2: the card has the height_logvar output and its
+    decoder key, parity on it, the stop reason and both commands."""
+    _write_cornell(tmp_path / "train", 5, 0)
+    _write_cornell(tmp_path / "test", 1, 1)
+    args = ["release", "--model", "fsg", "--train", str(tmp_path / "train"), "--test", str(tmp_path / "test"),
+            "--models", str(tmp_path / "models"), "--runs", str(tmp_path / "runs"), "--train-crop", "48",
+            "--threads", "1", "--height-weight", "10"]
+    assert main([*args, "--epochs", "1"]) == 0
+    card = json.loads((tmp_path / "models" / "fsg.json").read_text())
+    assert card["output"]["maps"][-1] == "height_logvar" and card["output"]["height_sigma"] == "logvar_normalised"
+    assert card["parity_max_abs"]["real"]["height_logvar"] < 1e-4
+    assert card["training"]["stop_reason"] == "epoch_limit" and card["training"]["epochs"] == 1
+    assert card["training"]["hyperparameters"]["height_loss_weight"] == 10.0
+    assert main([*args, "--epochs", "2", "--resume"]) == 0
+    card = json.loads((tmp_path / "models" / "fsg.json").read_text())
+    t = card["training"]
+    assert t["epochs"] == 2 and t["stop_reason"] == "epoch_limit" and t["command"].count(" && ") == 1  # both sessions
+    hist = json.loads((tmp_path / "runs" / "fsg" / "history.json").read_text())
+    assert [h["session"] for h in hist] == [0, 1] and "height_nll" in hist[-1]["val"]

@@ -1,10 +1,14 @@
-"""Training: a short run lowers the loss on a fixed batch; the loop writes checkpoints."""
+"""Training: a short run lowers the loss on a fixed batch; the loop writes checkpoints; the height
+log-variance's NLL; resumed runs give the weights of an uninterrupted one; why a run stopped."""
 
 import json
+import math
 
 import numpy as np
+import pytest
 import torch
 from fsg.model import build_model
+from fsg.model.export import load_checkpoint
 from fsg.train.trainer import TrainConfig, input_spec, make_example, map_losses, train
 
 from .toydata import toy_samples
@@ -36,6 +40,7 @@ def test_short_training_lowers_loss_on_fixed_batch():
     x, y = torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))
     hw = torch.ones(len(x))
     model = build_model("fsg")
+    heads = model.output_names  # + height_logvar, learnt without a label map
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
 
     def loss_now():
@@ -64,3 +69,86 @@ def test_train_loop_checkpoints_and_history(tmp_path):
     # same seed, same result (deterministic)
     s2 = train(samples, cfg, tmp_path / "again", progress=False)
     assert s2["history"][-1]["val"]["total"] == summary["history"][-1]["val"]["total"]
+
+
+HEADS6 = ("quality", "cos2", "sin2", "width", "height", "height_logvar")
+
+
+def test_height_nll_on_the_detached_residual_with_the_height_weights():
+    torch.manual_seed(0)
+    target = torch.rand(3, 5, 8, 8)
+    outs = [torch.rand(3, 1, 8, 8, requires_grad=True) for _ in range(5)]
+    logvar = torch.full((3, 1, 8, 8), -3.0, requires_grad=True)
+    hw = torch.tensor([1.0, 0.0, 1.0])  # the middle sample has no height labels
+    with_lv = map_losses([*outs, logvar], target, HEADS6, hw)
+    without = map_losses(outs, target, HEADS6[:5], hw)
+    assert set(with_lv) == set(without) | {"height_nll"}
+    assert all(torch.equal(with_lv[k], without[k]) for k in without)  # the MSE terms are today's
+    r2 = (outs[4].detach() - target[:, 4:5]) ** 2
+    per = (0.5 * (-3.0 + r2 * math.exp(3.0))).mean(dim=(1, 2, 3))
+    assert float(with_lv["height_nll"].detach()) == pytest.approx(float((per[0] + per[2]) / 2), rel=1e-6)
+    with_lv["height_nll"].backward()
+    assert outs[4].grad is None  # the NLL does not move the mean height
+    assert logvar.grad[1].abs().max() == 0 and logvar.grad[0].abs().max() > 0  # unlabelled sample: no gradient
+    # its minimum is at logvar = log r^2: the NLL teaches the spread of the residual
+    best = torch.log(r2.mean(dim=(1, 2, 3), keepdim=True)).expand_as(logvar)
+    assert float(map_losses([*outs, best], target, HEADS6, hw)["height_nll"]) < float(with_lv["height_nll"])
+
+
+TOY = dict(model="fsg", batch_size=4, train_crop=48, threads=1, patience=10, val_fraction=0.2)
+
+
+def _weights(path):
+    return torch.load(str(path), map_location="cpu", weights_only=False)["state_dict"]
+
+
+def test_resumed_run_equals_the_uninterrupted_one(tmp_path):
+    """2 + 2 epochs (cut, then --resume) give bitwise the weights, Adam state and losses of 4 epochs."""
+    samples = toy_samples(5, seed=3)
+    full = train(samples, TrainConfig(epochs=4, **TOY), tmp_path / "full", progress=False)
+    cut = train(samples, TrainConfig(epochs=2, **TOY), tmp_path / "cut", progress=False)
+    assert cut["stop_reason"] == "epoch_limit" and cut["epochs"] == 2
+    resumed = train(samples, TrainConfig(epochs=4, **TOY), tmp_path / "cut", progress=False, resume=True)
+    assert resumed["resumed_from_epoch"] == 2 and resumed["epochs"] == 4 and resumed["stop_reason"] == "epoch_limit"
+    for name in ("last.pt", "best.pt"):
+        a, b = _weights(tmp_path / "full" / name), _weights(tmp_path / "cut" / name)
+        assert all(torch.equal(a[k], b[k]) for k in a), name
+    ka = torch.load(str(tmp_path / "full" / "last.pt"), weights_only=False)["train_state"]["optimizer"]["state"]
+    kb = torch.load(str(tmp_path / "cut" / "last.pt"), weights_only=False)["train_state"]["optimizer"]["state"]
+    assert all(torch.equal(ka[i]["exp_avg_sq"], kb[i]["exp_avg_sq"]) for i in ka)
+    losses = [(h["train"], h["val"]) for h in full["history"]]
+    assert [(h["train"], h["val"]) for h in resumed["history"]] == losses
+    assert [h["session"] for h in resumed["history"]] == [0, 0, 1, 1]
+    assert all("height_nll" in h["train"] and math.isfinite(h["val"]["height_nll"]) for h in full["history"])
+    # the selection loss is the MSE sum, the NLL logged beside it
+    v = full["history"][-1]["val"]
+    assert v["total"] == pytest.approx(sum(x for k, x in v.items() if k not in ("total", "height_nll")))
+    hist = json.loads((tmp_path / "cut" / "history.json").read_text())
+    assert [h.get("stopped") for h in hist] == [None, "epoch_limit", None, "epoch_limit"]
+    # resuming a run that reached its epochs runs nothing
+    again = train(samples, TrainConfig(epochs=4, **TOY), tmp_path / "cut", progress=False, resume=True)
+    assert again["epochs"] == 4 and again["stop_reason"] == "epoch_limit"
+
+
+def test_time_cap_early_stopping_and_resume_checks(tmp_path):
+    samples = toy_samples(5, seed=4)
+    toy = {**TOY, "model": "ggcnn2-depth"}
+    capped = train(samples, TrainConfig(epochs=5, max_minutes=0.0, **toy), tmp_path / "cap", progress=False)
+    assert capped["stop_reason"] == "time_cap" and capped["epochs"] == 1
+    st = torch.load(str(tmp_path / "cap" / "last.pt"), weights_only=False)["train_state"]
+    assert st["epoch"] == 1 and st["stop_reason"] == "time_cap"
+    more = train(samples, TrainConfig(epochs=2, **toy), tmp_path / "cap", progress=False, resume=True)
+    assert more["epochs"] == 2 and more["stop_reason"] == "epoch_limit"
+    with pytest.raises(ValueError, match="lr: checkpoint 0.003, given 0.001"):
+        train(samples, TrainConfig(epochs=3, lr=1e-3, **toy), tmp_path / "cap", progress=False, resume=True)
+    with pytest.raises(ValueError, match="other samples"):
+        train(toy_samples(5, seed=5), TrainConfig(epochs=3, **toy), tmp_path / "cap", progress=False, resume=True)
+    with pytest.raises(FileNotFoundError, match="last.pt"):
+        train(samples, TrainConfig(**toy), tmp_path / "none", progress=False, resume=True)
+    # lr 0: the validation loss never improves after epoch 1, patience 1 stops after epoch 2
+    early = train(samples, TrainConfig(epochs=5, lr=0.0, **{**toy, "patience": 1}), tmp_path / "es", progress=False)
+    assert early["stop_reason"] == "early_stopping" and early["epochs"] == 2 and early["best_epoch"] == 1
+    done = train(samples, TrainConfig(epochs=9, lr=0.0, **{**toy, "patience": 1}), tmp_path / "es",
+                 progress=False, resume=True)
+    assert done["epochs"] == 2 and done["stop_reason"] == "early_stopping"  # an early-stopped run stays stopped
+    assert load_checkpoint(tmp_path / "es" / "best.pt").spec.name == "ggcnn2-depth"

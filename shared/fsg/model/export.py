@@ -2,9 +2,11 @@
 
 The exported graph (the inference contract of the service):
   input  "input"  (N, C, 300, 300) float32, N dynamic; C = 4 [depth, r, g, b] or 1 [depth];
-  outputs "quality", "cos2", "sin2", "width" (+ "height" for fsg), each (N, 1, 300, 300) float32.
+  outputs "quality", "cos2", "sin2", "width" (+ "height", "height_logvar" for fsg), each
+  (N, 1, 300, 300) float32; height_logvar = log-variance of height / HEIGHT_SCALE_M.
 DO-Conv layers are folded into plain convolutions before export (there are no batch-norm
-statistics in these networks); the model is exported in eval mode (width/height clamped to [0, 1]).
+statistics in these networks); the model is exported in eval mode (width/height clamped to [0, 1],
+height_logvar to [LOGVAR_MIN, LOGVAR_MAX] = [-14, 2]). The parity check covers every output.
 """
 
 from __future__ import annotations

@@ -5,14 +5,16 @@ Structure (GG-CNN2, Morrison et al. 2019), input (N, C, 300, 300), outputs (N, 1
   conv 5x5 (f0 -> f1) ReLU, conv 5x5 (f1 -> f1) ReLU, maxpool 2,
   dilated conv 5x5 d=2 (f1 -> f2) ReLU, dilated conv 5x5 d=4 (f2 -> f2) ReLU,
   bilinear upsample x2 + conv 3x3 (f2 -> f3) ReLU, bilinear upsample x2 + conv 3x3 (f3 -> f3) ReLU,
-  1x1 heads: quality, cos2, sin2, width (and height for FSG).
+  1x1 heads: quality, cos2, sin2, width (and height, height_logvar for FSG).
 GG-CNN2 filters are (16, 16, 32, 16); FSG (paper Sec. III-E) widens layers 3-4 to 32 and the
 dilated layers to 64: (16, 32, 64, 16), and trains its 3x3+ convolutions as DO-Conv.
 
 Outputs: quality (unbounded, ~0..1), cos2 / sin2 (~-1..1; angle = 0.5 atan2(sin2, cos2)),
 width in [0, 1] (x width_scale_px = pixels), height in [0, 1] (x height_scale_m = metres above
 the table). In eval mode width and height are clamped to [0, 1]; in training they are linear so
-the MSE gradient is never cut.
+the MSE gradient is never cut. FSG's height_logvar is the log-variance of the normalised height
+(height_m / HEIGHT_SCALE_M): sigma_m = exp(0.5 * height_logvar) * HEIGHT_SCALE_M; clamped in eval
+mode to [LOGVAR_MIN, LOGVAR_MAX] (sigma 0.2 mm .. 0.54 m).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ HEIGHT_SCALE_M = 0.2
 #: Scale of the width head (GG-CNN): width_px = output * WIDTH_SCALE_PX.
 WIDTH_SCALE_PX = 150.0
 INPUT_SIZE = 300
+#: Eval-mode range of height_logvar (log-variance of height_m / HEIGHT_SCALE_M).
+LOGVAR_MIN, LOGVAR_MAX = -14.0, 2.0
 
 
 @dataclass(frozen=True)
@@ -45,8 +49,9 @@ class ModelSpec:
 
 HEADS4 = ("quality", "cos2", "sin2", "width")
 SPECS: dict[str, ModelSpec] = {
-    "fsg": ModelSpec("fsg", 4, ("depth", "r", "g", "b"), (16, 32, 64, 16), HEADS4 + ("height",), True,
-                     "FSG: GG-CNN2 structure, filters 16/32/64/16, DO-Conv, 5 heads (paper Sec. III-E)"),
+    "fsg": ModelSpec("fsg", 4, ("depth", "r", "g", "b"), (16, 32, 64, 16), HEADS4 + ("height", "height_logvar"),
+                     True, "FSG: GG-CNN2 structure, filters 16/32/64/16, DO-Conv, 5 heads (paper Sec. III-E) "
+                           "+ the height's log-variance"),
     "ggcnn2-rgbd": ModelSpec("ggcnn2-rgbd", 4, ("depth", "r", "g", "b"), (16, 16, 32, 16), HEADS4, False,
                              "GG-CNN2 (16/16/32/16) on RGB-D, plain convolutions"),
     "ggcnn2-depth": ModelSpec("ggcnn2-depth", 1, ("depth",), (16, 16, 32, 16), HEADS4, False,
@@ -97,6 +102,8 @@ class GGCNN2Net(nn.Module):
             y = self.heads[name](f)
             if not self.training and name in ("width", "height"):
                 y = y.clamp(0.0, 1.0)
+            elif not self.training and name == "height_logvar":
+                y = y.clamp(LOGVAR_MIN, LOGVAR_MAX)
             out.append(y)
         return tuple(out)
 

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from fsg.model import HEIGHT_SCALE_M, SPECS, WIDTH_SCALE_PX
+from fsg.postprocess import HEIGHT_SIGMA_ENCODING
 
 CARD_VERSION = "1"
 
@@ -28,9 +29,13 @@ def base_card(name: str, version: str = "1.0.0") -> dict:
             "shape": [1, 300, 300],
             "width_scale_px": WIDTH_SCALE_PX,
             "height_scale_m": HEIGHT_SCALE_M if "height" in spec.heads else None,
+            # how the decoder reads the height's spread: sigma_m = exp(0.5 * height_logvar) * height_scale_m
+            "height_sigma": HEIGHT_SIGMA_ENCODING if "height_logvar" in spec.heads else None,
             "angle": "cos2/sin2 -> 0.5*atan2(sin2, cos2)",
             "note": "width px = width * width_scale_px; height m above the table = height * height_scale_m; "
-                    "width and height clamped to [0, 1] in the graph",
+                    "width and height clamped to [0, 1] in the graph"
+                    + ("; height_logvar = log-variance of height (normalised), clamped to [-14, 2]"
+                       if "height_logvar" in spec.heads else ""),
         },
         "postprocess": dict(DEFAULT_POSTPROCESS),
     }

@@ -1,8 +1,11 @@
 """Make one shipped model: train -> fold + export ONNX -> parity -> eval -> model card.
 
 `fsg release --model NAME --train DIR --test DIR` writes models/NAME.onnx and models/NAME.json
-(the card with the metrics of `fsg eval` on the unseen test split); runs/NAME/ keeps
-checkpoints, history and the eval JSON.
+(the card with the metrics of `fsg eval` on the unseen test split and, where OpenVINO runs, the
+bf16 parity verdict in its `runtime` key, as `fsg bench model --write-cards`); runs/NAME/ keeps
+checkpoints, history and the eval JSON. `--resume` continues an interrupted training run in
+RUNS/NAME (its last.pt) before exporting; the card records why training stopped
+(training.stop_reason: epoch_limit, early_stopping or time_cap).
 """
 
 from __future__ import annotations
@@ -49,21 +52,25 @@ def _dataset_meta(d) -> dict:
 
 def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs", epochs=30,
             max_minutes=None, seed=0, train_crop=160, threads=2, patience=6, lr=3e-3,
-            train_cache=None, test_cache=None, command: str | None = None, skip_train: bool = False) -> dict:
+            train_cache=None, test_cache=None, command: str | None = None, skip_train: bool = False,
+            resume: bool = False, height_loss_weight: float = 1.0, height_nll_weight: float = 1.0) -> dict:
+    """Train (or with skip_train reuse, with resume continue) RUNS/NAME, export, check, evaluate, write the card."""
     import torch
 
+    from fsg.bench.model_bench import check_bf16
     from fsg.model.export import check_parity, export_onnx, load_checkpoint, sha256_file
     from fsg.preprocess import normalise_input
 
     from .cards import base_card, write_card
     from .datasets import load_samples_cached
     from .evaluate import evaluate_model, format_table
-    from .trainer import TrainConfig, input_spec, train
+    from .trainer import TrainConfig, input_spec, resumed_command, train
 
     command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
     run = Path(runs_dir) / name
     cfg = TrainConfig(model=name, epochs=epochs, seed=seed, train_crop=train_crop, threads=threads,
-                      patience=patience, lr=lr, max_minutes=max_minutes)
+                      patience=patience, lr=lr, max_minutes=max_minutes, height_loss_weight=height_loss_weight,
+                      height_nll_weight=height_nll_weight)
     t0 = time.time()
     if skip_train and (run / "summary.json").exists():  # re-export / re-evaluate a finished run
         summary = json.loads((run / "summary.json").read_text())
@@ -72,7 +79,10 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
             command = summary["command"] + " && " + command
     else:
         train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
-        summary = train(train_samples, cfg, run)
+        command = resumed_command(run, command) if resume else command
+        summary = train(train_samples, cfg, run, resume=resume)
+        summary["command"] = command
+        (run / "summary.json").write_text(json.dumps(summary, indent=1))
         n_train_scenes = len(train_samples)
         del train_samples
     test_samples = load_samples_cached(test_dir, "auto", None, test_cache)  # after training: may arrive late
@@ -88,9 +98,12 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     card["training"] = {
         "data": data_info(train_dir, test_dir, n_train_scenes, len(test_samples)),
         "hyperparameters": {k: v for k, v in summary["config"].items() if k != "model"},
-        "loss": "sum of per-map MSE (height only where labelled)",
+        "loss": "sum of per-map MSE (height only where labelled)" + (
+            "; height_logvar: Gaussian NLL of the detached height residual" if "height_logvar" in model.spec.heads
+            else ""),
         "optimizer": "Adam", "autocast": "bf16 (CPU)" if cfg.bf16 else "fp32",
         "epochs": summary["epochs"], "best_epoch": summary["best_epoch"],
+        "stop_reason": summary.get("stop_reason"),
         "best_val_loss": summary["best_val_loss"], "n_train": summary["n_train"], "n_val": summary["n_val"],
         "wall_time_s": summary["wall_time_s"], "torch_threads": threads, "torch_version": torch.__version__,
         "command": command,
@@ -100,6 +113,9 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     write_card(card, onnx_path.with_suffix(".json"))
     metrics = evaluate_model(onnx_path, test_samples, card, threads=threads)
     card["metrics"] = {**metrics, "split": "test (unseen objects)"}
+    runtime = check_bf16(onnx_path, card, {"test": test_samples}, {"test": metrics}, threads)
+    if runtime is not None:  # the OpenVINO bf16 parity verdict that provider auto follows (fsg.ort_session)
+        card["runtime"] = runtime
     card["command"] = command
     write_card(card, onnx_path.with_suffix(".json"))
     (run / "eval.json").write_text(json.dumps(metrics, indent=1) + "\n")
@@ -111,7 +127,8 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
 def _release(args) -> int:
     release(args.model, args.train, args.test, args.models, args.runs, args.epochs, args.max_minutes,
             args.seed, args.train_crop, args.threads, args.patience, args.lr, args.train_cache, args.test_cache,
-            skip_train=args.skip_train)
+            skip_train=args.skip_train, resume=args.resume, height_loss_weight=args.height_weight,
+            height_nll_weight=args.height_nll_weight)
     return 0
 
 
@@ -132,4 +149,7 @@ def register(subparsers) -> None:
     p.add_argument("--train-cache", default=None)
     p.add_argument("--test-cache", default=None)
     p.add_argument("--skip-train", action="store_true", help="reuse RUNS/NAME (best.pt, summary.json) if present")
+    p.add_argument("--resume", action="store_true", help="continue the training run RUNS/NAME from its last.pt")
+    p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE (fsg)")
+    p.add_argument("--height-nll-weight", type=float, default=1.0, help="weight of the height log-variance NLL (fsg)")
     p.set_defaults(func=_release)
