@@ -14,7 +14,8 @@ One `WorldDraw` per scene, drawn from the scene's seeded generator and stored wi
   light direction, ambient / diffuse / specular share, TinyRenderer shadows, exposure, white
   balance, gamma, RGB noise;
 - sensor: "fuzzy" (the parametric model, `SensorConfig` fields drawn from `SENSOR_RANGES`) or
-  "stereo" (IR pair + SGBM, baseline and matcher range from the camera and its height), with
+  "stereo" (IR pair + SGBM, baseline and matcher range from the camera and its height; dot
+  density one of three projector patterns, so the pattern cache hits), with
   `--sensor mix` 40 % stereo.
 
 `OOD_TABLE_KINDS` are never drawn here: the out-of-distribution suite uses them. Lengths in
@@ -184,7 +185,7 @@ def draw_world(rng: np.random.Generator, sensor: str = "fuzzy", table_kinds: dic
         params = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in SENSOR_RANGES.items()}
     elif kind == "stereo":
         params = draw_stereo_params(d)
-        params.update(noise_sigma=float(rng.uniform(0.005, 0.02)), dot_density=float(rng.uniform(0.10, 0.20)),
+        params.update(noise_sigma=float(rng.uniform(0.005, 0.02)), dot_density=float((0.10, 0.15, 0.20)[int(rng.integers(3))]),
                       ambient=float(rng.uniform(0.15, 0.35)))
     return replace(d, table=name, table_rgb=tuple(float(v) for v in rgb), light=light,
                    exposure=float(rng.uniform(0.7, 1.3)),

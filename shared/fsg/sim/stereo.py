@@ -57,7 +57,7 @@ class StereoConfig:
 SUPERSAMPLE = 4
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=10)  # 20-26 MB each: 3 image sizes x 3 densities of the random world
 def dot_pattern(h: int, w: int, density: float, sigma: float, seed: int) -> np.ndarray:
     """The projector's dot pattern seen from its centre, supersampled SUPERSAMPLE x (float32, 0..1).
 

@@ -64,6 +64,29 @@ def _eval(args) -> int:
     from .datasets import load_samples_cached
     from .evaluate import evaluate_model, format_table, load_card
 
+    if args.suite:
+        from .ood import OOD_SUITES, evaluate_suites, format_suites, write_json
+
+        names = list(OOD_SUITES) if args.suite == "ood" else args.suite.split(",")
+        unknown = [n for n in names if n not in OOD_SUITES]
+        if unknown:
+            print(f"error: --suite: unknown suite(s) {unknown}; 'ood' or a comma list of {sorted(OOD_SUITES)}",
+                  file=sys.stderr)
+            return 2
+        res = evaluate_suites(args.model, names, args.suite_dir, args.scenes, threads=args.threads,
+                              workers=args.workers)
+        print(format_suites(res))
+        if args.json:
+            write_json(res, args.json)
+        return 0
+    if args.data is None:
+        print("error: --data DIR (a dataset) or --suite ood is required", file=sys.stderr)
+        return 2
+    if len(args.model) != 1:
+        print("error: --data evaluates one --model (several models: --suite)", file=sys.stderr)
+        return 2
+    args.model = args.model[0]
+
     from fsg.view import card_resolution
 
     card = load_card(args.model, args.card)
@@ -115,10 +138,18 @@ def register(subparsers) -> None:
     p.add_argument("--data", default=None, help="also check parity on a few real inputs of this dataset")
     p.set_defaults(func=_export)
 
-    p = subparsers.add_parser("eval", help="grasp accuracy / height MAE of an ONNX model on a test split")
-    p.add_argument("--model", required=True, help="ONNX file (its card <same name>.json is read if present)")
+    p = subparsers.add_parser("eval", help="grasp accuracy / height MAE of an ONNX model on a test split "
+                                           "or on the out-of-distribution suite")
+    p.add_argument("--model", required=True, nargs="+",
+                   help="ONNX file(s) (each card <same name>.json is read if present); several with --suite")
     p.add_argument("--card", default=None)
-    _data_args(p)
+    _data_args(p, required=False)
+    p.add_argument("--suite", default=None,
+                   help="'ood': every out-of-distribution suite (fsg.train.ood), or a comma list of suite names; "
+                        "generated under --suite-dir when missing")
+    p.add_argument("--suite-dir", default="data/ood", help="where the suites' datasets live")
+    p.add_argument("--scenes", type=int, default=100, help="scenes per suite")
+    p.add_argument("--workers", type=int, default=1, help="generator processes for missing suites")
     p.add_argument("--json", default=None, help="write the metrics here")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     add_runtime_args(p, "cpu", "fp32")  # default: the reference the cards' metrics were measured on
