@@ -39,6 +39,7 @@ CATEGORIES = ("transparent", "specular", "flat", "small", "opaque")
 FLAT_MAX_HEIGHT_M = 0.010
 SMALL_MAX_DIM_M = 0.040
 MAX_GRASP_DIM_M = 0.080
+MAX_PARTS = 16  # pybullet's createVisualShapeArray crashes (segfault) on more shapes
 
 # material name -> optical class used by the sensor model ("transparent", "specular", "diffuse")
 MATERIALS: dict[str, str] = {
@@ -130,6 +131,8 @@ def _spec(split, family, seed, material, parts, dims, mass, rgba, friction=0.8, 
     dims = tuple(float(d) for d in dims)
     if min(dims[0], dims[1]) > MAX_GRASP_DIM_M + 1e-9:
         raise ValueError(f"{family}/{seed}: no horizontal dimension <= {MAX_GRASP_DIM_M} m: {dims}")
+    if len(parts) > MAX_PARTS:
+        raise ValueError(f"{family}/{seed}: {len(parts)} parts, at most {MAX_PARTS}")
     cats = _categories(material, dims) | frozenset(extra_categories)
     return ObjectSpec(
         shape_id=f"{split}/{family}/{seed:06d}", family=family, categories=cats, material=material,
@@ -233,11 +236,7 @@ def _bowl(split, seed, rng):
     parts = [Part("cylinder", (r * 0.7, t), (0, 0, -h / 2 + t / 2))]
     seg = 2 * r * math.tan(math.pi / n) * 1.05
     flare = math.atan2(r * 0.3, h)  # walls lean outwards
-    for k in range(n):
-        a = 2 * math.pi * k / n
-        rc = r * 0.85
-        q = _quat_zy(a, -flare)
-        parts.append(Part("box", (t / 2, seg / 2, h / 2 / math.cos(flare)), (rc * math.cos(a), rc * math.sin(a), 0), q))
+    parts += _ring(n, r * 0.85, (t / 2, seg / 2, h / 2 / math.cos(flare)), tilt=flare)
     kind = "steel" if rng.uniform() < 0.7 else "chrome"
     # 0.8 mm sheet steel (the collision walls are thicker): 60-90 g like a small stainless bowl
     return _spec(split, "bowl", seed, kind, parts, (2 * r, 2 * r, h), _mass(2 * math.pi * r * (h + 0.5 * r) * 0.0008, 7800),
@@ -363,6 +362,362 @@ def _quat_zy(yaw, pitch):
     return _quat_mul(_quat_axis((0, 0, 1), yaw), _quat_axis((0, 1, 0), pitch))
 
 
+def _rotmat(q) -> np.ndarray:
+    """3 x 3 rotation matrix of a quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+# ----------------------------------------------------------------------------- part geometry
+
+def _ring(n, rc, half, z=0.0, tilt=0.0) -> list[Part]:
+    """n boxes (half extents `half`: radial, tangential, vertical) on a circle of radius rc (m)
+    about the body z axis at height z, each leaning outwards by `tilt` rad: a wall, rim or hex."""
+    out = []
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        out.append(Part("box", half, (rc * math.cos(a), rc * math.sin(a), z), _quat_zy(a, -tilt)))
+    return out
+
+
+def _rotate_parts(parts, q, pivot=(0.0, 0.0, 0.0)) -> list[Part]:
+    """The parts rotated by quaternion q (x, y, z, w) about `pivot` (body frame, m)."""
+    R, c = _rotmat(q), np.asarray(pivot, float)
+    return [Part(p.kind, p.size, tuple(float(v) for v in R @ (np.asarray(p.pos) - c) + c),
+                 _quat_mul(q, p.quat), p.mesh) for p in parts]
+
+
+def _part_points(p: Part) -> np.ndarray:
+    """Points (N, 3) whose bounding box is the part's, in the body frame (m)."""
+    R = _rotmat(p.quat)
+    if p.kind == "box":
+        local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.asarray(p.size)
+    elif p.kind == "cylinder":
+        r, ln = p.size
+        a = np.linspace(0, 2 * math.pi, 73)
+        rim = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
+        local = np.concatenate([rim + (0, 0, -ln / 2), rim + (0, 0, ln / 2)])
+    elif p.kind == "sphere":
+        return np.asarray(p.pos) + np.array([[s * p.size[0] if i == j else 0.0 for j in range(3)]
+                                             for i in range(3) for s in (-1, 1)])
+    elif p.kind == "mesh":
+        local = _obj_vertices(p.mesh) * np.asarray(p.size)
+    else:
+        raise ValueError(f"unknown part kind {p.kind!r}")
+    return local @ R.T + np.asarray(p.pos)
+
+
+def _assemble(parts) -> tuple[tuple[Part, ...], tuple[float, float, float]]:
+    """Shift the parts so that the body origin is the centre of their bounding box; returns the
+    shifted parts and the box extents (x, y, z), metres (the canonical pose's `dims`)."""
+    pts = np.concatenate([_part_points(p) for p in parts])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    c = (lo + hi) / 2
+    out = tuple(Part(p.kind, p.size, tuple(float(v) for v in np.asarray(p.pos) - c), p.quat, p.mesh) for p in parts)
+    return out, tuple(float(d) for d in hi - lo)
+
+
+def _shell_mass(r, h, wall, density):
+    """Mass (kg) of an open cylindrical shell: radius r, height h, wall thickness (m), floor included."""
+    return _mass((2 * math.pi * r * h + math.pi * r * r) * wall, density)
+
+
+def _lying(parts):
+    """Parts built along z, turned to lie along x (rotation of +90 deg about y)."""
+    return _rotate_parts(parts, _quat_axis((0, 1, 0), math.pi / 2))
+
+
+def _pick(rng, options):
+    return options[int(rng.integers(len(options)))]
+
+
+# ----------------------------------------------------------------------------- families (session 4)
+# Families over the range the soft hand takes (object 5-80 mm across the jaws, 1-180 mm high),
+# standing and lying. Each is built in any frame and centred by `_assemble`.
+
+def _tube(split, seed, rng):
+    """Transparent test / sample tube, 5-20 mm across, 50-150 mm long; a round-bottom tube and
+    most flat-foot ones lie (canonical pose along x), the others stand."""
+    r = rng.uniform(0.0025, 0.010)
+    h = rng.uniform(0.05, 0.15)
+    round_bottom = rng.uniform() < 0.5
+    parts = [Part("cylinder", (r, h - (r if round_bottom else 0.0)), (0, 0, r / 2 if round_bottom else 0.0)),
+             Part("cylinder", (r + 0.0007, 0.002), (0, 0, h / 2 - 0.001))]  # lip at the open end
+    if round_bottom:
+        parts.append(Part("sphere", (r,), (0, 0, -h / 2 + r)))
+    lying = round_bottom or rng.uniform() < 0.6 or h > 12 * r
+    parts, dims = _assemble(_lying(parts) if lying else parts)
+    mat = _pick(rng, ("glass", "clear_plastic"))
+    return _spec(split, "tube", seed, mat, parts, dims, _shell_mass(r, h, 0.0008, 2500), _glass_rgba(rng),
+                 friction=0.6, upright_prob=1.0 if lying else 0.8)
+
+
+def _lid(split, seed, rng):
+    """Clear plastic lid: a disc 30-77 mm across, 1.2-2 mm thick, with a 3-8 mm rim."""
+    r = rng.uniform(0.015, 0.0385)
+    t = rng.uniform(0.0012, 0.002)
+    hr = rng.uniform(0.003, 0.008)
+    tw, n = 0.0012, 12
+    rc = r - tw / 2
+    parts = [Part("cylinder", (r, t), (0, 0, hr - t / 2)),
+             *_ring(n, rc, (tw / 2, rc * math.tan(math.pi / n) * 1.05, hr / 2), z=hr / 2)]
+    parts, dims = _assemble(parts)
+    return _spec(split, "lid", seed, "clear_plastic", parts, dims,
+                 _mass(math.pi * r * r * t + 2 * math.pi * r * hr * tw, 1200), _glass_rgba(rng), friction=0.6,
+                 upright_prob=0.8)
+
+
+def _bottle_parts(r, hb, neck_r, neck_h, shoulder_h):
+    """Body, shoulder and neck cylinders of a bottle standing on z (its base at z = 0)."""
+    return [Part("cylinder", (r, hb), (0, 0, hb / 2)),
+            Part("cylinder", (0.5 * (r + neck_r), shoulder_h), (0, 0, hb + shoulder_h / 2)),
+            Part("cylinder", (neck_r, neck_h), (0, 0, hb + shoulder_h + neck_h / 2))]
+
+
+def _tinted_bottle(split, seed, rng):
+    """Amber, green, blue or brown glass bottle, 40-72 mm across, 110-180 mm high (lies 40%)."""
+    r = rng.uniform(0.02, 0.036)
+    hb = rng.uniform(0.07, 0.125)
+    hs, hn = rng.uniform(0.012, 0.02), rng.uniform(0.025, 0.035)
+    parts, dims = _assemble(_bottle_parts(r, hb, r * rng.uniform(0.35, 0.45), hn, hs))
+    base = _pick(rng, ((0.55, 0.32, 0.08), (0.15, 0.45, 0.20), (0.15, 0.30, 0.60), (0.35, 0.22, 0.10)))
+    rgba = _tint(rng, base, 0.05, alpha=float(rng.uniform(0.45, 0.7)))
+    return _spec(split, "tinted_bottle", seed, "glass", parts, dims, _shell_mass(r, hb, 0.0015, 2500), rgba,
+                 friction=0.6, upright_prob=0.6)
+
+
+def _tall_bottle(split, seed, rng):
+    """Clear PET water bottle, 50-80 mm across, 150-180 mm high (lies half the time)."""
+    r = rng.uniform(0.025, 0.04)
+    h = rng.uniform(0.15, 0.18)
+    hs, hn = rng.uniform(0.02, 0.035), rng.uniform(0.018, 0.025)
+    parts, dims = _assemble(_bottle_parts(r, h - hs - hn, rng.uniform(0.012, 0.015), hn, hs))
+    return _spec(split, "tall_bottle", seed, "clear_plastic", parts, dims, _shell_mass(r, h, 0.0005, 1380),
+                 _glass_rgba(rng), friction=0.6, upright_prob=0.5)
+
+
+def _stem_glass(split, seed, rng):
+    """Wine glass: 5 mm foot disc, 8-12 mm stem, bowl 56-80 mm across; 95-165 mm high (lies 40%)."""
+    rf, tf = rng.uniform(0.025, 0.035), 0.005
+    rs, hs = rng.uniform(0.004, 0.006), rng.uniform(0.04, 0.08)
+    rb, hb = rng.uniform(0.028, 0.04), rng.uniform(0.05, 0.08)
+    parts = [Part("cylinder", (rf, tf), (0, 0, tf / 2)), Part("cylinder", (rs, hs), (0, 0, tf + hs / 2)),
+             Part("cylinder", (rb * 0.6, hb * 0.3), (0, 0, tf + hs + hb * 0.15)),
+             Part("cylinder", (rb, hb * 0.7), (0, 0, tf + hs + hb * 0.65))]
+    parts, dims = _assemble(parts)
+    mass = _shell_mass(rb, hb, 0.0012, 2500) + _mass(math.pi * (rf * rf * tf + rs * rs * hs), 2500)
+    return _spec(split, "stem_glass", seed, "glass", parts, dims, mass, _glass_rgba(rng), friction=0.6,
+                 upright_prob=0.6)
+
+
+def _clear_box(split, seed, rng):
+    """Clear plastic box (food container, case), 30-80 x 40-120 mm, 15-70 mm high."""
+    lx, ly, lz = rng.uniform(0.03, 0.08), rng.uniform(0.04, 0.12), rng.uniform(0.015, 0.07)
+    parts = (Part("box", (lx / 2, ly / 2, lz / 2)),)
+    shell = 2 * (lx * ly + lx * lz + ly * lz) * 0.001
+    return _spec(split, "clear_box", seed, "clear_plastic", parts, (lx, ly, lz), _mass(shell, 1200),
+                 _glass_rgba(rng), friction=0.6, upright_prob=0.7)
+
+
+def _flat_volume(parts) -> float:
+    """Volume (m^3) of box / cylinder parts that do not overlap much (cutlery, tools)."""
+    return float(sum(8 * np.prod(p.size) if p.kind == "box" else math.pi * p.size[0] ** 2 * p.size[1]
+                     for p in parts))
+
+
+def _metal(rng, kinds=("steel", "chrome")):
+    kind = _pick(rng, kinds)
+    return kind, _metal_rgba(rng, kind)
+
+
+def _fork(split, seed, rng):
+    """Steel fork lying flat, 140-190 mm long, 18-26 mm across the tines, 2-3.5 mm thick, its head
+    bent up 4-10 deg: 6-15 mm high (specular; flat when < 10 mm)."""
+    L = rng.uniform(0.14, 0.19)
+    wh, t = rng.uniform(0.008, 0.014), rng.uniform(0.002, 0.0035)
+    wt, lt = rng.uniform(0.018, 0.026), 0.3 * L
+    lh, ln, lb = 0.55 * L, 0.08 * L, 0.07 * L
+    x_neck = lh + ln
+    parts = [Part("box", (lh / 2, wh / 2, t / 2), (lh / 2, 0, 0)),
+             Part("box", (ln / 2, 0.003, t / 2), (lh + ln / 2, 0, 0))]
+    head = [Part("box", (lb / 2, wt / 2, t / 2), (x_neck + lb / 2, 0, 0))]
+    for k in range(4):
+        y = (-1.5 + k) * (wt - 0.0025) / 3
+        head.append(Part("box", (lt / 2, 0.00125, t / 2), (x_neck + lb + lt / 2, y, 0)))
+    bend = _quat_axis((0, 1, 0), -rng.uniform(math.radians(4), math.radians(10)))
+    parts, dims = _assemble(parts + _rotate_parts(head, bend, (x_neck, 0, -t / 2)))
+    kind, rgba = _metal(rng)
+    return _spec(split, "fork", seed, kind, parts, dims, _mass(_flat_volume(parts), 7800), rgba, friction=0.5)
+
+
+def _knife(split, seed, rng):
+    """Table knife lying flat: 1.5-2.5 mm blade 14-22 mm wide with a round tip, 6-10 mm handle;
+    170-220 mm long (flat + specular)."""
+    L = rng.uniform(0.17, 0.22)
+    bw, bt = rng.uniform(0.014, 0.022), rng.uniform(0.0015, 0.0025)
+    hw, ht = rng.uniform(0.012, 0.018), rng.uniform(0.006, 0.0095)
+    lh, lb = 0.45 * L, 0.55 * L - bw / 2
+    parts = [Part("box", (lh / 2, hw / 2, ht / 2), (lh / 2, 0, ht / 2)),
+             Part("box", (lb / 2, bw / 2, bt / 2), (lh + lb / 2, 0, bt / 2)),
+             Part("cylinder", (bw / 2, bt), (lh + lb, 0, bt / 2))]
+    parts, dims = _assemble(parts)
+    kind, rgba = _metal(rng)
+    return _spec(split, "knife", seed, kind, parts, dims, _mass(_flat_volume(parts), 7800), rgba, friction=0.5)
+
+
+def _wrench(split, seed, rng):
+    """Combination spanner lying flat: 90-160 mm handle 10-16 mm wide, an open jaw at one end and a
+    ring at the other (22-36 mm heads), 4-8 mm thick (flat + specular)."""
+    lh, wh = rng.uniform(0.09, 0.16), rng.uniform(0.010, 0.016)
+    t = rng.uniform(0.004, 0.007)
+    d = rng.uniform(0.022, 0.036)  # head size
+    tw = 0.3 * d  # wall of the heads
+    parts = [Part("box", (lh / 2, wh / 2, t / 2))]
+    x0 = -lh / 2 - d / 2  # open jaw: a back and two prongs
+    parts += [Part("box", (tw / 2, d / 2, t / 2), (x0 + d / 2 - tw / 2, 0, 0)),
+              Part("box", (d / 2 - tw / 2, tw / 2, t / 2), (x0 - tw / 2, d / 2 - tw / 2, 0)),
+              Part("box", (d / 2 - tw / 2, tw / 2, t / 2), (x0 - tw / 2, -d / 2 + tw / 2, 0))]
+    rc, n = d / 2 - tw / 2, 8
+    ring = _ring(n, rc, (tw / 2, rc * math.tan(math.pi / n) * 1.1, t / 2))
+    parts += [Part(p.kind, p.size, (p.pos[0] + lh / 2 + d / 2 - tw / 2, p.pos[1], p.pos[2]), p.quat) for p in ring]
+    parts, dims = _assemble(parts)
+    kind, rgba = _metal(rng, ("chrome", "steel"))
+    return _spec(split, "wrench", seed, kind, parts, dims, _mass(_flat_volume(parts), 7850), rgba, friction=0.5)
+
+
+def _foil(split, seed, rng):
+    """Crumpled aluminium foil: 3-6 overlapping 1 mm patches tilted up to 6-26 deg (a crumple
+    amplitude per object), 30-65 mm across, 4-25 mm high (specular; flat when < 10 mm high)."""
+    parts = []
+    amp = rng.uniform(0.1, 0.45)
+    for _ in range(int(rng.integers(3, 7))):
+        half = (rng.uniform(0.010, 0.022), rng.uniform(0.008, 0.018), 0.0005)
+        pos = (rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01), rng.uniform(0.0, 0.01 * amp))
+        tilt = _quat_mul(_quat_axis((1, 0, 0), rng.uniform(-amp, amp)), _quat_axis((0, 1, 0), rng.uniform(-amp, amp)))
+        q = _quat_mul(_quat_axis((0, 0, 1), rng.uniform(-math.pi, math.pi)), tilt)
+        parts.append(Part("box", half, pos, q))
+    parts, dims = _assemble(parts)
+    return _spec(split, "foil", seed, "aluminium", parts, dims, _mass(_flat_volume(parts) * 0.1, 2700),
+                 _metal_rgba(rng, "aluminium"), friction=0.6)
+
+
+def _crown_cap(split, seed, rng):
+    """Crown bottle cap: a 25-32 mm disc with 15 crimped flutes, 5-7 mm high (specular, flat, small)."""
+    r = rng.uniform(0.0125, 0.016)
+    h = rng.uniform(0.005, 0.007)
+    t, n = 0.001, 15
+    parts = [Part("cylinder", (r, t), (0, 0, h - t / 2)),
+             *_ring(n, r - 0.0006, (0.0006, (r - 0.0006) * math.tan(math.pi / n) * 1.05, h / 2), z=h / 2,
+                    tilt=math.radians(8))]
+    parts, dims = _assemble(parts)
+    kind, rgba = _metal(rng, ("steel", "aluminium", "brass"))
+    return _spec(split, "crown_cap", seed, kind, parts, dims, _mass(math.pi * r * r * t * 2, 7800), rgba,
+                 friction=0.5, upright_prob=0.6)
+
+
+def _metal_can(split, seed, rng):
+    """Aluminium drink can (standard, slim or tall): 52-68 mm across, 95-170 mm high (lies 40%)."""
+    r, h = _pick(rng, ((0.033, rng.uniform(0.095, 0.125)), (0.0265, rng.uniform(0.12, 0.145)),
+                       (0.033, rng.uniform(0.15, 0.17))))
+    r += rng.uniform(-0.001, 0.001)
+    e = 0.006
+    parts, dims = _assemble([Part("cylinder", (r * 0.88, e), (0, 0, e / 2)),
+                             Part("cylinder", (r, h - 2 * e), (0, 0, h / 2)),
+                             Part("cylinder", (r * 0.85, e), (0, 0, h - e / 2))])
+    return _spec(split, "metal_can", seed, "aluminium", parts, dims, _shell_mass(r, h, 0.0005, 2700),
+                 _metal_rgba(rng, "aluminium"), friction=0.5, upright_prob=0.6)
+
+
+def _plate(split, seed, rng):
+    """Thin plate: a round coaster 40-80 mm or a 40-80 x 50-120 mm tile, 2-8 mm thick (flat)."""
+    t = rng.uniform(0.002, 0.008)
+    mat = _pick(rng, ("wood", "ceramic", "plastic", "cardboard"))
+    if rng.uniform() < 0.5:
+        r = rng.uniform(0.02, 0.04)
+        parts, dims, vol = (Part("cylinder", (r, t)),), (2 * r, 2 * r, t), math.pi * r * r * t
+    else:
+        lx, ly = rng.uniform(0.04, 0.08), rng.uniform(0.05, 0.12)
+        parts, dims, vol = (Part("box", (lx / 2, ly / 2, t / 2)),), (lx, ly, t), lx * ly * t
+    density = {"wood": 600, "ceramic": 2300, "plastic": 1100, "cardboard": 700}[mat]
+    return _spec(split, "plate", seed, mat, parts, dims, _mass(vol, density), _vivid(rng), friction=0.7)
+
+
+def _folded_card(split, seed, rng):
+    """Folded card lying as a low tent: two 25-45 mm panels, 50-80 mm long, 0.8-1.2 mm thick,
+    rising to 2-9.5 mm at the fold (flat)."""
+    w, ln = rng.uniform(0.025, 0.045), rng.uniform(0.05, 0.08)
+    t = rng.uniform(0.0008, 0.0012)
+    a = rng.uniform(math.radians(3), math.asin(0.0085 / w))
+    parts = []
+    for s in (1, -1):
+        q = _quat_axis((0, 1, 0), s * a)
+        parts.append(Part("box", (w / 2, ln / 2, t / 2), (s * w / 2 * math.cos(a), 0, -w / 2 * math.sin(a)), q))
+    parts, dims = _assemble(parts)
+    mat = _pick(rng, ("paper", "cardboard"))
+    return _spec(split, "folded_card", seed, mat, parts, dims, _mass(2 * w * ln * t, 800), _vivid(rng), friction=0.7)
+
+
+def _nut(split, seed, rng):
+    """Hex nut: 8-24 mm across the flats, 3.5-12 mm thick, a hole of half its size (specular, small)."""
+    s = rng.uniform(0.008, 0.024)
+    h = rng.uniform(0.0035, min(0.012, 0.8 * s))
+    rh = 0.25 * s
+    tw = s / 2 - rh
+    parts, dims = _assemble(_ring(6, (s / 2 + rh) / 2, (tw / 2, s / 2 * math.tan(math.pi / 6), h / 2)))
+    kind, rgba = _metal(rng, ("steel", "steel", "brass"))
+    area = 2 * math.sqrt(3) * (s / 2) ** 2 - math.pi * rh * rh
+    return _spec(split, "nut", seed, kind, parts, dims, _mass(area * h, 7850), rgba, friction=0.5,
+                 upright_prob=0.85)
+
+
+def _screw(split, seed, rng):
+    """Screw or bolt lying: 3-6 mm shaft 12-36 mm long, a head of 2-2.6 times its diameter
+    (small; steel or brass is specular, nylon diffuse; flat when the head is < 10 mm)."""
+    r, ln = rng.uniform(0.0015, 0.003), rng.uniform(0.012, 0.036)
+    rh, th = r * rng.uniform(2.0, 2.6), rng.uniform(0.0015, 0.003)
+    parts, dims = _assemble(_lying([Part("cylinder", (r, ln), (0, 0, ln / 2)),
+                                    Part("cylinder", (rh, th), (0, 0, ln + th / 2))]))
+    mat = _pick(rng, ("steel", "steel", "brass", "plastic"))
+    rgba = _vivid(rng) if mat == "plastic" else _metal_rgba(rng, mat)
+    return _spec(split, "screw", seed, mat, parts, dims, _mass(_flat_volume(parts), 7850 if mat != "plastic" else 1150),
+                 rgba, friction=0.6)
+
+
+def _button(split, seed, rng):
+    """Plastic button: a disc 12-30 mm across, 2-4 mm thick (small, flat)."""
+    r, t = rng.uniform(0.006, 0.015), rng.uniform(0.002, 0.004)
+    return _spec(split, "button", seed, "plastic", (Part("cylinder", (r, t)),), (2 * r, 2 * r, t),
+                 _mass(math.pi * r * r * t, 1150), _vivid(rng), friction=0.7)
+
+
+def _tall_box(split, seed, rng):
+    """Tall carton (tea, toothpaste, cereal bar box): 30-70 x 40-90 mm, 100-180 mm high (lies 60%)."""
+    lx, ly, lz = rng.uniform(0.03, 0.07), rng.uniform(0.04, 0.09), rng.uniform(0.10, 0.18)
+    mat = _pick(rng, ("cardboard", "cardboard", "plastic"))
+    return _spec(split, "tall_box", seed, mat, (Part("box", (lx / 2, ly / 2, lz / 2)),), (lx, ly, lz),
+                 _mass(lx * ly * lz, 250), _vivid(rng), friction=0.8, upright_prob=0.4)
+
+
+def _cup(split, seed, rng):
+    """Cup with a handle: 56-76 mm across (plus the handle), 60-100 mm high, 5 mm walls (thinner
+    ones let a dropped object tunnel in and lock), opaque."""
+    r, h = rng.uniform(0.028, 0.038), rng.uniform(0.06, 0.10)
+    tw, tf, n = 0.005, 0.005, 12
+    rc = r - tw / 2
+    hh = h * rng.uniform(0.45, 0.6)  # handle height
+    parts = [Part("cylinder", (r - tw, tf), (0, 0, tf / 2)),
+             *_ring(n, rc, (tw / 2, rc * math.tan(math.pi / n) * 1.05, h / 2), z=h / 2),
+             Part("box", (0.004, 0.005, hh / 2), (r + 0.012, 0, h * 0.55)),
+             Part("box", (0.007, 0.005, 0.003), (r + 0.005, 0, h * 0.55 + hh / 2 - 0.003)),
+             Part("box", (0.007, 0.005, 0.003), (r + 0.005, 0, h * 0.55 - hh / 2 + 0.003))]
+    parts, dims = _assemble(parts)
+    mat = _pick(rng, ("ceramic", "ceramic", "plastic"))
+    return _spec(split, "cup", seed, mat, parts, dims, _shell_mass(r, h, 0.0035, 2300 if mat == "ceramic" else 1100),
+                 _vivid(rng), friction=0.8, upright_prob=0.8)
+
+
 # ----------------------------------------------------------------------------- meshes
 
 def _pybullet_data_path() -> str | None:
@@ -374,13 +729,20 @@ def _pybullet_data_path() -> str | None:
 
 
 @functools.lru_cache(maxsize=4096)
-def _obj_extent(path: str) -> tuple[np.ndarray, np.ndarray]:
+def _obj_vertices(path: str) -> np.ndarray:
+    """The vertices (N, 3) of an OBJ file, in its own units (read-only array)."""
     vs = []
     with open(path) as f:
         for line in f:
             if line.startswith("v "):
                 vs.append([float(t) for t in line.split()[1:4]])
-    v = np.asarray(vs)
+    v = np.asarray(vs, dtype=float).reshape(-1, 3)
+    v.setflags(write=False)
+    return v
+
+
+def _obj_extent(path: str) -> tuple[np.ndarray, np.ndarray]:
+    v = _obj_vertices(path)
     return v.min(axis=0), v.max(axis=0)
 
 
@@ -428,22 +790,48 @@ FAMILIES = {
     "bowl": _bowl, "spoon": _spoon, "metal_cap": _metal_cap, "key": _key, "coin": _coin,
     "card": _card, "sheet": _sheet, "dice": _dice, "battery": _battery, "eraser": _eraser,
     "box": _box, "can": _can,
+    # session 4: more shapes per class, standing and lying
+    "tube": _tube, "lid": _lid, "tinted_bottle": _tinted_bottle, "tall_bottle": _tall_bottle,
+    "stem_glass": _stem_glass, "clear_box": _clear_box,
+    "fork": _fork, "knife": _knife, "wrench": _wrench, "foil": _foil, "crown_cap": _crown_cap,
+    "metal_can": _metal_can,
+    "plate": _plate, "folded_card": _folded_card,
+    "nut": _nut, "screw": _screw, "button": _button,
+    "tall_box": _tall_box, "cup": _cup,
 }
+MESH_FAMILIES = ("blob", "duck", "mug")
+# A family's generator seed stream is fixed by its index here: the first 20 (in sorted order) are
+# those of the first library and keep their objects; append new families at the end only.
+_SEED_ORDER = (
+    "battery", "blob", "bottle", "bowl", "box", "can", "card", "card_cover", "coin", "dice", "duck", "eraser",
+    "glass", "jar", "key", "metal_cap", "mug", "pen_holder", "sheet", "spoon",
+    "tube", "lid", "tinted_bottle", "tall_bottle", "stem_glass", "clear_box", "fork", "knife", "wrench", "foil",
+    "crown_cap", "metal_can", "plate", "folded_card", "nut", "screw", "button", "tall_box", "cup",
+)
 # The 24 unseen test objects (paper: 24 household items): (family, count).
 TEST_COMPOSITION = (
     ("glass", 2), ("bottle", 2), ("jar", 2), ("card_cover", 1), ("pen_holder", 1),
     ("bowl", 2), ("spoon", 2), ("metal_cap", 2), ("key", 2), ("coin", 2),
     ("card", 1), ("sheet", 1), ("dice", 1), ("battery", 1), ("box", 1), ("blob", 1),
 )
+# Families never trained on (the out-of-distribution suite's "held-out families"): one shape per
+# class that no trained family resembles closely, together covering all five classes, each class
+# keeping >= 2 trained families: stem_glass (transparent), wrench (specular, flat), folded_card
+# (flat), nut (small, specular, mostly flat), cup (opaque).
+HOLDOUT_FAMILIES = ("stem_glass", "wrench", "folded_card", "nut", "cup")
+HOLDOUT_PER_FAMILY = 4
 TRAIN_PER_FAMILY = 24
 TRAIN_BLOBS = 48  # random_urdfs 000..899 (a seeded subset), test uses 900..999
 TEST_SEED_BASE = 100_000
+HOLDOUT_SEED_BASE = TEST_SEED_BASE + 1000  # held-out objects: seeds 101000.. (test: 100000..100023)
+SPLITS = ("train", "test", "holdout")
 
 
 def make_object(family: str, seed: int, split: str) -> ObjectSpec:
     """The object of a family for a generator seed (deterministic)."""
-    fam_index = sorted([*FAMILIES, "blob", "duck", "mug"]).index(family)
-    rng = np.random.default_rng([fam_index, int(seed), 0x0F5C])
+    if family not in _SEED_ORDER:
+        raise ValueError(f"unknown object family {family!r}; known: {sorted(_SEED_ORDER)}")
+    rng = np.random.default_rng([_SEED_ORDER.index(family), int(seed), 0x0F5C])
     if family == "blob":
         return _blob(split, seed, rng)
     if family in ("duck", "mug"):
@@ -462,7 +850,8 @@ def _library(split: str) -> tuple[ObjectSpec, ...]:
     have_meshes = _pybullet_data_path() is not None
     if split == "train":
         for fam in FAMILIES:
-            specs += [make_object(fam, s, "train") for s in range(TRAIN_PER_FAMILY)]
+            if fam not in HOLDOUT_FAMILIES:
+                specs += [make_object(fam, s, "train") for s in range(TRAIN_PER_FAMILY)]
         if have_meshes:
             rng = np.random.default_rng(20240601)
             ok = [i for i in range(900) if _mesh_ok(_blob_path(i))]
@@ -484,13 +873,18 @@ def _library(split: str) -> tuple[ObjectSpec, ...]:
                 else:
                     specs.append(make_object(fam, TEST_SEED_BASE + k, "test"))
                 k += 1
+    elif split == "holdout":
+        for fam in HOLDOUT_FAMILIES:
+            specs += [make_object(fam, HOLDOUT_SEED_BASE + k, "holdout") for k in range(HOLDOUT_PER_FAMILY)]
     else:
-        raise ValueError(f"split must be 'train' or 'test', got {split!r}")
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
     return tuple(specs)
 
 
 def object_library(split: str) -> list[ObjectSpec]:
-    """All objects of a split ("train" or "test"), deterministic; the test split has 24 objects."""
+    """All objects of a split, deterministic: "train" (every family but HOLDOUT_FAMILIES, seeds
+    0..23), "test" (the 24 unseen objects of TEST_COMPOSITION, trained families) or "holdout"
+    (HOLDOUT_PER_FAMILY objects of each held-out family, seeds >= HOLDOUT_SEED_BASE)."""
     return list(_library(split))
 
 
