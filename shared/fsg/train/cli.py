@@ -22,7 +22,7 @@ def _train(args) -> int:
                       seed=args.seed, val_fraction=args.val_fraction, patience=args.patience,
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
                       max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
-                      height_nll_weight=args.height_nll_weight)
+                      height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule)
     import shlex
 
     cmd = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
@@ -125,6 +125,8 @@ def register(subparsers) -> None:
                    help="time cap of this invocation: stop after the epoch that passes it (last.pt kept)")
     p.add_argument("--no-bf16", action="store_true", help="train in float32 instead of bf16 autocast")
     p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss")
+    p.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant",
+                   help="cosine: anneal the learning rate to 5%% of --lr over --epochs")
     p.add_argument("--height-nll-weight", type=float, default=1.0,
                    help="weight of the height log-variance's Gaussian NLL (fsg)")
     p.add_argument("--resume", action="store_true",

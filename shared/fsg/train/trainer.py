@@ -47,10 +47,26 @@ from .labels import paint_labels, stack_labels
 log = logging.getLogger(__name__)
 
 
+def epoch_lr(cfg, epoch: int) -> float:
+    """Learning rate of (0-based) `epoch`: constant, or cosine-annealed from cfg.lr to
+    cfg.lr * cfg.lr_min_fraction at the last epoch (a function of the epoch: resumes exactly)."""
+    if cfg.lr_schedule == "constant":
+        return cfg.lr
+    if cfg.lr_schedule != "cosine":
+        raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {cfg.lr_schedule!r}")
+    lo = cfg.lr * cfg.lr_min_fraction
+    t = epoch / max(1, cfg.epochs - 1)
+    return lo + 0.5 * (cfg.lr - lo) * (1.0 + math.cos(math.pi * t))
+
+
 def input_spec(model_name: str) -> dict:
     """The model card "input" section for a model: channels and GG-CNN normalisation."""
+    from fsg.view import DEFAULT_GROUND_RESOLUTION_M
+
     spec = SPECS[model_name]
-    return {"size": 300, "channels": list(spec.channels),
+    return {"size": 300, "channels": list(spec.channels), "ground_resolution_m": DEFAULT_GROUND_RESOLUTION_M,
+            "view": "metric view (fsg.view): the table rectified to the camera's table normal, "
+                    "ground_resolution_m metres per pixel on the table",
             "normalisation": {"depth": "subtract_mean_clip", "depth_clip": 1.0,
                               "rgb": "scale_1_255_subtract_mean",
                               "note": "depth metres (filtered + inpainted) minus its mean over the crop, "
@@ -63,6 +79,8 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 32
     lr: float = 3e-3
+    lr_schedule: str = "constant"  # "cosine": lr -> lr * lr_min_fraction over `epochs` (per epoch)
+    lr_min_fraction: float = 0.05
     seed: int = 0
     val_fraction: float = 0.1
     patience: int = 6
@@ -275,6 +293,8 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
                  best_epoch, bad)
     t0 = time.time()
     for epoch in range(start, cfg.epochs if stop is None else start):
+        for group in opt.param_groups:
+            group["lr"] = epoch_lr(cfg, epoch)
         model.train()
         order = rng.permutation(tr_idx)
         run = {}
