@@ -215,7 +215,7 @@ def metric_view(intrinsics: CameraIntrinsics, plane: TablePlane, centre_px: tupl
     H = float(plane.d)
     if not (H > 0) or e_z[2] <= math.cos(math.radians(MAX_TILT_DEG)):
         tilt = math.degrees(math.acos(float(np.clip(e_z[2], -1, 1))))
-        raise ViewError(f"the table plane is {tilt:.0f} deg off the optical axis (at most {MAX_TILT_DEG:.0f} deg: "
+        raise ViewError(f"camera.table_plane: the table plane is {tilt:.0f} deg off the optical axis (at most {MAX_TILT_DEG:.0f} deg: "
                         "the table must lie in front of the camera, roughly facing it)", "camera.table_plane")
     e_x = np.array([1.0, 0.0, 0.0]) - e_z[0] * e_z
     e_x /= np.linalg.norm(e_x)
@@ -225,7 +225,7 @@ def metric_view(intrinsics: CameraIntrinsics, plane: TablePlane, centre_px: tupl
     r_s = np.array([(centre_px[0] - k.cx) / k.fx, (centre_px[1] - k.cy) / k.fy, 1.0])
     r_v = R_sv.T @ r_s
     if r_v[2] <= 1e-6:
-        raise ViewError("the ROI centre does not look at the table plane", "camera.table_plane")
+        raise ViewError("camera.table_plane: the ROI centre does not look at the table plane", "camera.table_plane")
     c = (size - 1) / 2.0
     cx, cy = c - f * r_v[0] / r_v[2], c - f * r_v[1] / r_v[2]
     view = NetworkView(k, R_sv, f, f, cx, cy, size, H, float(resolution_m))
@@ -233,14 +233,15 @@ def metric_view(intrinsics: CameraIntrinsics, plane: TablePlane, centre_px: tupl
     corners = np.array([[0, 0], [s, 0], [s, s], [0, s]], np.float64)
     rays = np.stack([(corners[:, 0] - cx) / f, (corners[:, 1] - cy) / f, np.ones(4)], -1) @ R_sv.T
     if np.any(rays[:, 2] <= 1e-6):
-        raise ViewError("the network view reaches behind the camera (tilt too large)", "camera.table_plane")
+        raise ViewError("camera.table_plane: the network view reaches behind the camera (tilt too large)",
+                        "camera.table_plane")
     u = k.fx * rays[:, 0] / rays[:, 2] + k.cx
     v = k.fy * rays[:, 1] / rays[:, 2] + k.cy
     lo, hi_u, hi_v = -margin_px, k.width - 1 + margin_px, k.height - 1 + margin_px
     if u.min() < lo or v.min() < lo or u.max() > hi_u or v.max() > hi_v:
         side_m = size * resolution_m
         raise ViewError(
-            f"the network view ({side_m * 1000:.0f} x {side_m * 1000:.0f} mm of table at {resolution_m * 1000:.2f} mm/px, "
+            f"roi: the network view ({side_m * 1000:.0f} x {side_m * 1000:.0f} mm of table at {resolution_m * 1000:.2f} mm/px, "
             f"camera {H:.2f} m from the table) needs source pixels x {u.min():.0f}..{u.max():.0f}, "
             f"y {v.min():.0f}..{v.max():.0f}, outside the {k.width}x{k.height} image: move the ROI, raise the "
             "camera or use a wider lens", "roi")

@@ -253,3 +253,20 @@ def test_api_key(make_server, scene):
     assert r.status_code == 200, r.text
     assert httpx.get(srv.url + "/healthz", timeout=30).status_code == 200  # probes stay open
     srv.stop()
+
+
+def test_table_plane_behind_or_beside_the_camera(client, scene):
+    """The metric view needs the table in front of the camera (the shipped cards' ground resolution)."""
+    for plane in ([0, 0, 1.0, 1.0], [1.0, 0, 0, 0.5]):  # behind; edge-on (90 deg off the optical axis)
+        cam = dict(scene["camera"], table_plane=plane)
+        err(post(client, scene["rgb_png"], scene["depth_png"], cam), 422, "camera.table_plane", "table plane")
+
+
+def test_view_that_needs_more_than_the_image(client):
+    """A table 0.35 m below the camera: 420 mm of table need more than the 640 x 480 image holds."""
+    from conftest import box_scene
+
+    rgb, depth = box_scene(table_depth=0.35, box_height=0.03)
+    cam = dict(D435, table_plane=[0, 0, -1.0, 0.35])
+    e = err(post(client, png_rgb(rgb), png_depth(depth), cam), 422, "roi", "outside the 640x480 image")
+    assert "mm/px" in e["message"]
