@@ -56,7 +56,8 @@ class ServiceState:
         self.settings = settings
         self.metrics = Metrics()
         self.registry = ModelRegistry(settings.models_dir, settings.models, settings.intra_op_threads,
-                                      settings.verify_sha256, settings.warmup_runs)
+                                      settings.verify_sha256, settings.warmup_runs, settings.provider,
+                                      settings.precision, settings.openvino_device, settings.streams)
         self.filters = TemporalFilters(settings.max_streams)
         self.pool: ThreadPoolExecutor | None = None
         self.publisher: PlanPublisher | None = None
@@ -94,7 +95,8 @@ class ServiceState:
                "error": self.publisher.error if self.publisher else None}
         ready = reg.ready and (not zen["enabled"] or zen["connected"])
         return {"ready": ready, "models_loaded": reg.loaded.is_set(),
-                "models": {n: {"warm": m.warm, "version": m.card.version} for n, m in reg.models.items()},
+                "models": {n: {"warm": m.warm, "version": m.card.version, "provider": m.provider,
+                               "precision": m.precision} for n, m in reg.models.items()},
                 "model_errors": reg.errors, "zenoh": zen}
 
 
@@ -297,7 +299,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             state.admitted -= 1
             state.metrics.queue_depth.set(state.admitted)
-        state.metrics.observe_timings(lm.card.name, result.timings_ms)
+        state.metrics.observe_timings(lm.card.name, result.timings_ms, lm.provider, lm.precision)
         state.metrics.grasps.labels(lm.card.name).inc(len(result.body["grasps"]))
         if result.plan is not None:
             state.metrics.plans.inc()
@@ -327,7 +329,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/v1/models", summary="model cards of the served models")
     async def models():
         return {"models": [{**m.card.raw, "name": m.card.name, "version": m.card.version,
-                            "sha256": m.card.sha256, "warm": m.warm} for m in state.registry.models.values()],
+                            "sha256": m.card.sha256, "warm": m.warm, "provider": m.provider,
+                            "precision": m.precision} for m in state.registry.models.values()],
                 "errors": state.registry.errors}
 
     return app

@@ -1,11 +1,14 @@
-"""`fsg bench serve`: latency of POST /grasp over loopback at concurrency 1, 2, 4, 8, next to the bare
-onnxruntime session time of the same model measured in the same run.
+"""`fsg bench serve`: latency and throughput of POST /grasp over loopback at concurrency 1, 2, 4, 8, next
+to bare onnxruntime sessions of the same model measured in the same run: the CPU provider in fp32,
+OpenVINO in bf16 (where it starts) and the runtime the service runs on.
 
-The service runs in its own process (uvicorn on a free loopback port, like production), the
-client uses one keep-alive httpx connection per concurrent caller. Frame: a synthetic 640 x 480
-box-on-table scene (seeded), sent as PNG RGB + 16-bit PNG depth. Without models/<model>.onnx
-a random-weight model is exported (needs torch) and the result says so. Times in milliseconds.
-Target: p50 at concurrency 1 <= 1.2 x the bare session p50.
+The service runs in its own process (uvicorn on a free loopback port, like production) with the
+given provider / precision / intra-op threads / workers; the client uses one keep-alive httpx
+connection per concurrent caller. Frame: a synthetic 640 x 480 box-on-table scene (seeded), sent
+as PNG RGB + 16-bit PNG depth. Without models/<model>.onnx a random-weight model is exported
+(needs torch) and the result says so. Times in milliseconds. Targets (`TARGETS`): p50 at
+concurrency 1 <= 0.6 x the bare CPU fp32 session and <= 1.5 x the bare OpenVINO bf16 session;
+>= 60 requests/s at concurrency 4 with p99 <= 3 x its p50.
 """
 
 from __future__ import annotations
@@ -22,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 from fsg.net import free_port, wait_http
+from fsg.ort_session import add_runtime_args
 
-TARGET_RATIO = 1.2
-
-
+TARGETS = {"c1_p50_over_bare_cpu_fp32": 0.6, "c1_p50_over_bare_openvino_bf16": 1.5, "c4_requests_per_s": 60.0,
+           "c4_p99_over_p50": 3.0}
+BARE = (("cpu", "fp32"), ("openvino", "bf16"))
 
 
 def synthetic_frame(seed: int = 0, h: int = 480, w: int = 640):
@@ -78,13 +82,13 @@ def ensure_model(models_dir: Path, model: str, seed: int) -> tuple[Path, bool]:
     return d, True
 
 
-def bare_session_ms(model_path: Path, card: dict, rgb, depth, threads: int, repeats: int) -> list[float]:
-    """Times (ms) of the bare onnxruntime session on this frame's real network input."""
+def bare_session_ms(model_path: Path, card: dict, rgb, depth, threads: int, repeats: int, provider: str = "cpu",
+                    precision: str = "fp32") -> tuple[list[float], str]:
+    """Times (ms) of a bare onnxruntime session on this frame's real network input, and what it ran on."""
+    from fsg.ort_session import make_session
     from fsg.preprocess import preprocess_frame
 
-    from .models import make_session
-
-    sess = make_session(model_path, threads)
+    sess, prov, prec = make_session(model_path, provider, precision, threads)
     pre = preprocess_frame(rgb, depth, None, spec=card.get("input"))
     x = np.ascontiguousarray(pre.net_input[None], np.float32)
     names = [o.name for o in sess.get_outputs()]
@@ -95,7 +99,7 @@ def bare_session_ms(model_path: Path, card: dict, rgb, depth, threads: int, repe
         t = time.perf_counter()
         sess.run(names, {"input": x})
         out.append((time.perf_counter() - t) * 1e3)
-    return out
+    return out, f"{prov}-{prec}"
 
 
 def _pct(a: list[float]) -> dict:
@@ -145,11 +149,13 @@ def run_level(url: str, files: dict, params: dict, concurrency: int, requests: i
 class ServiceProcess:
     """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
 
-    def __init__(self, models_dir: Path, model: str, threads: int, workers: int, queue: int):
+    def __init__(self, models_dir: Path, model: str, threads: int, workers: int, queue: int,
+                 provider: str = "auto", precision: str = "auto"):
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model,
                "FSG_INTRA_OP_THREADS": str(threads), "FSG_WORKERS": str(workers), "FSG_QUEUE_SIZE": str(queue),
+               "FSG_PROVIDER": provider, "FSG_PRECISION": precision,
                "FSG_EXECUTE_ENABLED": "false", "FSG_LOG_LEVEL": "WARNING", "FSG_DEFAULT_MODEL": model}
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "uvicorn", "--factory", "fsg_inference.app:create_app", "--host", "127.0.0.1",
@@ -168,7 +174,8 @@ class ServiceProcess:
 
 def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 200, seed: int = 0,
         concurrencies=(1, 2, 4, 8), threads: int = 0, workers: int = 1, url: str | None = None,
-        json_path: str | None = None, show: bool = True) -> dict:
+        json_path: str | None = None, show: bool = True, provider: str = "auto", precision: str = "auto") -> dict:
+    import httpx
     from tqdm import tqdm
 
     mdir, random_weights = ensure_model(Path(models_dir), model, seed)
@@ -178,29 +185,41 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     params = {"model": model, "top_k": 5}
     svc = None
     if url is None:
-        svc = ServiceProcess(mdir, model, threads, workers, queue=max(concurrencies) * 2)
+        svc = ServiceProcess(mdir, model, threads, workers, max(concurrencies) * 2, provider, precision)
         url = svc.url
+    onnx, n_bare = mdir / f"{model}.onnx", max(20, requests // 4)
+    bare: dict[str, list[float]] = {}
+
+    def time_bare(runtimes):  # before and after the levels: the machine's load drifts
+        for prov, prec in runtimes:
+            times, ran = bare_session_ms(onnx, card, rgb, depth, threads, n_bare, prov, prec)
+            bare.setdefault(ran, []).extend(times)
+
     try:
         if svc:
             svc.wait_ready()
-        bare = bare_session_ms(mdir / f"{model}.onnx", card, rgb, depth, threads, max(20, requests // 4))
+        served = next(m for m in httpx.get(url + "/v1/models", timeout=10).json()["models"] if m["name"] == model)
+        runtimes = list(dict.fromkeys([*BARE, (served["provider"], served["precision"])]))
+        time_bare(runtimes)
         levels = []
         for c in tqdm(concurrencies, desc="concurrency", disable=not show):
             levels.append(run_level(url, files, params, c, requests))
-        bare += bare_session_ms(mdir / f"{model}.onnx", card, rgb, depth, threads, max(20, requests // 4))
+        time_bare(runtimes)
     finally:
         if svc:
             svc.close()
-    bare_stats = _pct(bare)
-    c1 = next((lv for lv in levels if lv["concurrency"] == 1 and lv["n"]), None)
-    ratio = c1["p50"] / bare_stats["p50"] if c1 else None
+    bare_stats = {k: _pct(v) for k, v in bare.items()}
+    service_rt = f"{served['provider']}-{served['precision']}"
     result = {
         "benchmark": "serve", "model": model, "random_weights": random_weights, "requests_per_level": requests,
         "seed": seed, "intra_op_threads": threads, "server_workers": workers, "cpu_count": os.cpu_count(),
+        "provider": served["provider"], "precision": served["precision"],
         "frame": "640x480 synthetic box scene, PNG rgb + 16-bit PNG depth", "url": url,
-        "bare_session_ms": bare_stats, "levels": levels, "p50_c1_over_bare": ratio,
-        "target_ratio": TARGET_RATIO, "meets_target": bool(ratio is not None and ratio <= TARGET_RATIO),
+        "bare_sessions_ms": bare_stats, "bare_session_ms": bare_stats[service_rt], "levels": levels,
     }
+    c1 = next((lv for lv in levels if lv["concurrency"] == 1 and lv["n"]), None)
+    result["p50_c1_over_bare"] = c1["p50"] / bare_stats[service_rt]["p50"] if c1 else None
+    result["targets"] = check_targets(levels, bare_stats)
     if show:
         print(format_table(result))
     if json_path:
@@ -209,14 +228,33 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     return result
 
 
+def check_targets(levels: list[dict], bare: dict[str, dict]) -> dict:
+    """Each of TARGETS: {"value", "limit", "met"}; value None where the run has no figure for it."""
+    lv = {x["concurrency"]: x for x in levels if x["n"]}
+    c1, c4 = lv.get(1), lv.get(4)
+    vals = {
+        "c1_p50_over_bare_cpu_fp32": c1 and "cpu-fp32" in bare and c1["p50"] / bare["cpu-fp32"]["p50"],
+        "c1_p50_over_bare_openvino_bf16": c1 and "openvino-bf16" in bare and c1["p50"] / bare["openvino-bf16"]["p50"],
+        "c4_requests_per_s": c4 and c4["throughput_rps"],
+        "c4_p99_over_p50": c4 and c4["p99"] / c4["p50"],
+    }
+    out = {}
+    for k, limit in TARGETS.items():
+        v = vals[k] or None
+        met = v is not None and (v >= limit if k == "c4_requests_per_s" else v <= limit)
+        out[k] = {"value": None if v is None else round(float(v), 3), "limit": limit, "met": bool(met)}
+    return out
+
+
 def format_table(r: dict) -> str:
-    b = r["bare_session_ms"]
     lines = [f"POST /grasp latency, model {r['model']}{' (random weights)' if r['random_weights'] else ''}, "
-             f"{r['requests_per_level']} requests per level, intra-op threads {r['intra_op_threads']}, "
-             f"server workers {r['server_workers']}, {r['cpu_count']} CPUs",
-             f"bare onnxruntime session: p50 {b['p50']:.1f} ms  p95 {b['p95']:.1f}  p99 {b['p99']:.1f}",
-             f"{'conc':>4} {'p50':>8} {'p95':>8} {'p99':>8} {'req/s':>7} {'x bare':>7}  errors  server p50 "
-             f"(decode/pre/inf/post)"]
+             f"service on {r['provider']} {r['precision']}, {r['requests_per_level']} requests per level, "
+             f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, {r['cpu_count']} CPUs"]
+    for name, b in r["bare_sessions_ms"].items():
+        lines.append(f"bare onnxruntime session {name}: p50 {b['p50']:.1f} ms  p95 {b['p95']:.1f}  p99 {b['p99']:.1f}")
+    b = r["bare_session_ms"]
+    lines.append(f"{'conc':>4} {'p50':>8} {'p95':>8} {'p99':>8} {'req/s':>7} {'x bare':>7}  errors  server p50 "
+                 f"(decode/pre/inf/post)")
     for lv in r["levels"]:
         if not lv["n"]:
             lines.append(f"{lv['concurrency']:>4}  no successful request {lv['errors']}")
@@ -227,16 +265,20 @@ def format_table(r: dict) -> str:
                      f"{s.get('decode', 0):.1f}/{s.get('preprocess', 0):.1f}/{s.get('inference', 0):.1f}/"
                      f"{s.get('postprocess', 0):.1f}")
     if r["p50_c1_over_bare"] is not None:
-        lines.append(f"p50 at concurrency 1 / bare session = {r['p50_c1_over_bare']:.2f} "
-                     f"(target <= {r['target_ratio']}: {'met' if r['meets_target'] else 'NOT met'})")
+        lines.append(f"p50 at concurrency 1 / bare session of the same runtime = {r['p50_c1_over_bare']:.2f}")
+    for k, t in r["targets"].items():
+        op = ">=" if k == "c4_requests_per_s" else "<="
+        v = "n/a" if t["value"] is None else f"{t['value']:.2f}"
+        lines.append(f"target {k} {op} {t['limit']:g}: {v} ({'met' if t['met'] else 'NOT met'})")
     return "\n".join(lines)
 
 
 def main(json_path: str | None = None, seed: int = 0, requests: int = 200, models_dir: str = "models",
          model: str = "fsg", threads: int = 0, workers: int = 1, url: str | None = None,
-         concurrencies=(1, 2, 4, 8)) -> int:
+         concurrencies=(1, 2, 4, 8), provider: str = "auto", precision: str = "auto") -> int:
     """Entry point of `fsg bench serve` (fsg.bench.cli); returns 0."""
-    run(models_dir, model, requests, seed, tuple(concurrencies), threads, workers, url, json_path)
+    run(models_dir, model, requests, seed, tuple(concurrencies), threads, workers, url, json_path,
+        provider=provider, precision=precision)
     return 0
 
 
@@ -251,5 +293,7 @@ if __name__ == "__main__":
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--url", default=None, help="bench a running service instead of starting one")
     ap.add_argument("--concurrency", type=int, nargs="*", default=[1, 2, 4, 8])
+    add_runtime_args(ap)
     a = ap.parse_args()
-    sys.exit(main(a.json, a.seed, a.requests, a.models, a.model, a.threads, a.workers, a.url, a.concurrency))
+    sys.exit(main(a.json, a.seed, a.requests, a.models, a.model, a.threads, a.workers, a.url, a.concurrency,
+                  a.provider, a.precision))

@@ -4,6 +4,8 @@ the flags below override them."""
 
 from __future__ import annotations
 
+from fsg.ort_session import add_runtime_args
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("serve", help="run the inference service (POST /grasp) under uvicorn")
@@ -15,6 +17,7 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=None, help="requests processed at once (env FSG_WORKERS)")
     p.add_argument("--queue", type=int, default=None, help="requests that may wait (env FSG_QUEUE_SIZE)")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads, 0 = default")
+    add_runtime_args(p, None, None, env=True)
     p.add_argument("--cell", default=None, help="cell name of the Zenoh keys (env FSG_CELL)")
     p.add_argument("--no-execute", action="store_true", help="disable execute=true (no Zenoh session)")
     p.add_argument("--zenoh-connect", action="append", default=None, help="Zenoh endpoint to connect to")
@@ -25,19 +28,24 @@ def register(subparsers) -> None:
 
 def _serve(args) -> int:
     import uvicorn
+    from pydantic import ValidationError
 
     from .app import create_app
-    from .settings import Settings
+    from .settings import Settings, settings_error
 
     over = {}
     for flag, key in (("models", "models_dir"), ("names", "models"), ("workers", "workers"), ("queue", "queue_size"),
-                      ("threads", "intra_op_threads"), ("cell", "cell"), ("zenoh_connect", "zenoh_connect"),
+                      ("threads", "intra_op_threads"), ("provider", "provider"), ("precision", "precision"),
+                      ("cell", "cell"), ("zenoh_connect", "zenoh_connect"),
                       ("zenoh_listen", "zenoh_listen"), ("log_level", "log_level")):
         v = getattr(args, flag)
         if v is not None:
             over[key] = v
     if args.no_execute:
         over["execute_enabled"] = False
-    settings = Settings(**over)
+    try:
+        settings = Settings(**over)
+    except ValidationError as exc:
+        raise SystemExit(f"fsg serve: {settings_error(exc)}") from None
     uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False)
     return 0

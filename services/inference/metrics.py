@@ -19,8 +19,9 @@ class Metrics:
                                          ["route"], buckets=_BUCKETS, registry=r)
         self.stage_seconds = Histogram("fsg_grasp_stage_seconds", "POST /grasp latency per pipeline stage",
                                        ["stage"], buckets=_BUCKETS, registry=r)
-        self.inference_seconds = Histogram("fsg_model_inference_seconds", "onnxruntime session run time",
-                                           ["model"], buckets=_BUCKETS, registry=r)
+        self.inference_seconds = Histogram("fsg_model_inference_seconds",
+                                           "onnxruntime session run time by model, execution provider, precision",
+                                           ["model", "provider", "precision"], buckets=_BUCKETS, registry=r)
         self.in_flight = Gauge("fsg_http_requests_in_flight", "HTTP requests being served", registry=r)
         self.queue_depth = Gauge("fsg_grasp_queue_depth", "grasp requests admitted (running + waiting)",
                                  registry=r)
@@ -29,12 +30,12 @@ class Metrics:
         self.plans = Counter("fsg_plans_published", "grasp plans published on Zenoh", registry=r)
         self.models_ready = Gauge("fsg_models_ready", "1 when all models are loaded and warm", registry=r)
 
-    def observe_timings(self, model: str, timings_ms: dict[str, float]) -> None:
+    def observe_timings(self, model: str, timings_ms: dict[str, float], provider: str, precision: str) -> None:
         for stage in STAGES:
             if stage in timings_ms:
                 self.stage_seconds.labels(stage).observe(timings_ms[stage] / 1000.0)
         if "inference" in timings_ms:
-            self.inference_seconds.labels(model).observe(timings_ms["inference"] / 1000.0)
+            self.inference_seconds.labels(model, provider, precision).observe(timings_ms["inference"] / 1000.0)
 
     def render(self) -> tuple[bytes, str]:
         return generate_latest(self.registry), CONTENT_TYPE_LATEST

@@ -4,7 +4,8 @@ A model is `models/<name>.onnx` with its card `models/<name>.json`:
   {"name", "version", "onnx_sha256", "input": {"size", "channels", "normalisation"},
    "output": {"width_scale_px", "height_scale_m"}, "postprocess": {...}}
 The ONNX contract (fsg.model.export): input "input" (N, C, S, S) float32, outputs "quality",
-"cos2", "sin2", "width" (+ "height"), each (N, 1, S, S).
+"cos2", "sin2", "width" (+ "height"), each (N, 1, S, S). Execution provider and precision:
+fsg.ort_session (the card's `runtime.bf16_parity` keeps `auto` off bf16 for a model that failed it).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from fsg.ort_session import card_bf16_parity, make_session
 
 log = logging.getLogger(__name__)
 REQUIRED_OUTPUTS = ("quality", "cos2", "sin2", "width")
@@ -73,12 +75,15 @@ class ModelCard:
 
 
 class LoadedModel:
-    """A warmed onnxruntime session and its card; `run` is thread-safe (onnxruntime sessions are)."""
+    """A warmed onnxruntime session and its card; `run` is thread-safe (onnxruntime sessions are).
+    `provider` / `precision`: what the session runs on (fsg.ort_session)."""
 
-    def __init__(self, card: ModelCard, session, path: Path):
+    def __init__(self, card: ModelCard, session, path: Path, provider: str = "cpu", precision: str = "fp32"):
         self.card = card
         self.session = session
         self.path = path
+        self.provider = provider
+        self.precision = precision
         self.output_names = [o.name for o in session.get_outputs()]
         self.warm = False
 
@@ -102,26 +107,17 @@ class LoadedModel:
         return dt
 
 
-def make_session(path: Path, intra_op_threads: int = 0):
-    import onnxruntime as ort
-
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = int(intra_op_threads)
-    so.inter_op_num_threads = 1
-    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    so.log_severity_level = 3
-    return ort.InferenceSession(str(path), sess_options=so, providers=["CPUExecutionProvider"])
-
-
 class ModelRegistry:
     """Loads every requested model of `models_dir` once; `ready` when all are loaded and warm."""
 
     def __init__(self, models_dir: Path, names: list[str] | None = None, intra_op_threads: int = 0,
-                 verify_sha256: bool = True, warmup_runs: int = 2):
+                 verify_sha256: bool = True, warmup_runs: int = 2, provider: str = "auto",
+                 precision: str = "auto", openvino_device: str = "CPU", openvino_streams: int = 1):
         self.models_dir = Path(models_dir)
         self.names = list(names or [])
         self.intra_op_threads = intra_op_threads
+        self.provider, self.precision = provider, precision
+        self.openvino_device, self.openvino_streams = openvino_device, openvino_streams
         self.verify_sha256 = verify_sha256
         self.warmup_runs = warmup_runs
         self.models: dict[str, LoadedModel] = {}
@@ -146,7 +142,9 @@ class ModelRegistry:
                                      f"the card's onnx_sha256 {card.sha256[:12]}...")
             log.warning("model %s: sha256 differs from its card", name)
         card.sha256 = digest
-        sess = make_session(onnx_path, self.intra_op_threads)
+        sess, provider, precision = make_session(
+            onnx_path, self.provider, self.precision, self.intra_op_threads, bf16_parity=card_bf16_parity(card.raw),
+            device=self.openvino_device, streams=self.openvino_streams)
         inputs = sess.get_inputs()
         if len(inputs) != 1 or inputs[0].name != "input":
             raise ModelLoadError(f"model {name!r}: expected one input named 'input'")
@@ -157,7 +155,7 @@ class ModelRegistry:
         missing = [o for o in REQUIRED_OUTPUTS if o not in outs]
         if missing:
             raise ModelLoadError(f"model {name!r}: outputs {missing} missing")
-        return LoadedModel(card, sess, onnx_path)
+        return LoadedModel(card, sess, onnx_path, provider, precision)
 
     def load_all(self) -> None:
         """Load and warm every model (errors are kept per model; `ready` stays false if any failed)."""
@@ -168,6 +166,7 @@ class ModelRegistry:
                 last = m.warmup(self.warmup_runs)
                 self.models[name] = m
                 log.info("model loaded", extra={"model": name, "load_s": round(time.perf_counter() - t, 3),
+                                                "provider": m.provider, "precision": m.precision,
                                                 "warm_inference_ms": round(last * 1000, 2)})
             except Exception as exc:  # noqa: BLE001 - reported by /readyz
                 self.errors[name] = str(exc)

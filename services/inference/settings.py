@@ -9,7 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field, field_validator
+from fsg.ort_session import check_choice
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 CsvList = Annotated[list[str], NoDecode]
@@ -38,6 +39,12 @@ class Settings(BaseSettings):
     verify_sha256: bool = True  # refuse a model whose file hash differs from its card's onnx_sha256
     intra_op_threads: int = Field(default=0, ge=0)  # 0 = onnxruntime's default (all cores)
     warmup_runs: int = Field(default=2, ge=0)
+    # Execution provider and precision (fsg.ort_session): auto = OpenVINO bf16 where the CPU has AMX /
+    # AVX-512 bf16, the provider is installed and the card's bf16 parity held; else the CPU provider, fp32.
+    provider: str = "auto"  # auto | cpu | openvino
+    precision: str = "auto"  # auto | fp32 | bf16
+    openvino_device: str = "CPU"  # OpenVINO device_type (CPU, GPU, NPU)
+    openvino_streams: int = Field(default=0, ge=0)  # OpenVINO inference streams; 0 = one per worker
 
     # Concurrency: `workers` requests are processed at once, `queue_size` more may wait.
     workers: int = Field(default=1, ge=1, le=64)
@@ -67,3 +74,32 @@ class Settings(BaseSettings):
     @classmethod
     def _lists(cls, v):
         return _split(v)
+
+    @field_validator("provider", "precision", mode="before")
+    @classmethod
+    def _lower(cls, v):
+        return v.strip().lower() if isinstance(v, str) else v
+
+    @model_validator(mode="after")
+    def _runtime(self):
+        try:
+            check_choice(self.provider, self.precision)
+        except ValueError as exc:  # "provider: ..." -> "FSG_PROVIDER: ..."
+            key, _, msg = str(exc).partition(": ")
+            raise ValueError(f"FSG_{key.upper()}: {msg}") from None
+        return self
+
+    @property
+    def streams(self) -> int:
+        """OpenVINO inference streams: FSG_OPENVINO_STREAMS, else one per worker."""
+        return self.openvino_streams or self.workers
+
+
+def settings_error(exc) -> str:
+    """One line per error of a pydantic ValidationError of Settings, each naming its FSG_ variable."""
+    out = []
+    for e in exc.errors():
+        msg = str(e.get("msg", "invalid value")).removeprefix("Value error, ")
+        loc = [str(p) for p in e.get("loc", ())]
+        out.append(f"FSG_{loc[0].upper()}: {msg}" if loc else msg)
+    return "; ".join(out)

@@ -6,7 +6,8 @@ image nor the compose project is built here):
   FSG_* variable given to a service is a setting that service reads;
 - the Dockerfile installs with scripts/install_runtime.sh, the script `make venv` runs, into a
   python:3.11-slim final stage without compilers or torch, non-root, with a /readyz healthcheck;
-- the runtime install set (the script's extras) pulls no torch.
+- the runtime install set (the script's extras) pulls no torch, and exactly one onnxruntime build
+  (onnxruntime-openvino on x86-64 Linux, onnxruntime elsewhere); the script removes the other first.
 """
 
 from __future__ import annotations
@@ -325,30 +326,48 @@ def test_makefile_venv_installs_the_runtime_with_the_same_script_after_torch():
 # ---- the runtime install set has no torch ------------------------------------------------------
 
 
-def recorded_pip_calls(tmp_path, *args: str) -> list[list[str]]:
-    """Runs scripts/install_runtime.sh with a pip that records its arguments."""
+ORT_BUILDS = ("onnxruntime", "onnxruntime-openvino")
+
+
+def recorded_pip_calls(tmp_path, *args: str, installed: tuple[str, ...] = ()) -> list[list[str]]:
+    """Runs scripts/install_runtime.sh with a pip that records its arguments; its `pip show` finds only
+    the packages `installed`."""
     log = tmp_path / "pip-calls.jsonl"
     fake = tmp_path / "fake_pip.py"
-    fake.write_text(f"import json, sys\nopen({str(log)!r}, 'a').write(json.dumps(sys.argv[1:]) + '\\n')\n")
+    fake.write_text(f"import json, sys\nopen({str(log)!r}, 'a').write(json.dumps(sys.argv[1:]) + '\\n')\n"
+                    f"sys.exit(sys.argv[1] == 'show' and sys.argv[-1] not in {list(installed)!r})\n")
     subprocess.run(["bash", str(ROOT / INSTALL_SCRIPT), *args], check=True, cwd=tmp_path, timeout=30,
                    env={**clean_env(), "PIP": f"{sys.executable} {fake}"})
     return [json.loads(ln) for ln in log.read_text().splitlines()]
 
 
+def _installs(calls) -> list[list[str]]:
+    """The calls that install or uninstall (the script also asks `pip show` which onnxruntime is there)."""
+    return [c for c in calls if c[0] != "show"]
+
+
 def _extras(calls) -> list[str]:
-    (call,) = calls
+    (call,) = _installs(calls)
     assert call[0] == "install"
     reqs = [a for a in call[1:] if a.startswith(".[")]
     assert len(reqs) == 1, call
     return reqs[0][2:-1].split(",")
 
 
+def _this_platforms_ort() -> str:
+    """The onnxruntime build pyproject.toml's markers choose here."""
+    (name,) = [r.name for r in map(Requirement, PYPROJECT["project"]["dependencies"])
+               if r.name in ORT_BUILDS and (r.marker is None or r.marker.evaluate())]
+    return name
+
+
 def test_install_script_installs_runtime_extras_without_torch(tmp_path):
     calls = recorded_pip_calls(tmp_path)
-    assert calls == [["install", ".[sim,ur]"]]
+    assert _installs(calls) == [["install", ".[sim,ur]"]]
     make_args = tmp_path / "make"
     make_args.mkdir()
-    assert recorded_pip_calls(make_args, "-q", "--editable") == [["install", "-q", "--editable", ".[sim,ur]"]]
+    assert _installs(recorded_pip_calls(make_args, "-q", "--editable")) == [
+        ["install", "-q", "--editable", ".[sim,ur]"]]
     extras = _extras(calls)
     opt = PYPROJECT["project"]["optional-dependencies"]
     reqs = list(PYPROJECT["project"]["dependencies"])
@@ -358,12 +377,34 @@ def test_install_script_installs_runtime_extras_without_torch(tmp_path):
     names = {Requirement(r).name.lower() for r in reqs}
     assert "torch" not in names and "fsg-cell" not in names, names
     assert "train" not in extras and "dev" not in extras
-    assert {"onnxruntime", "opencv-python-headless", "pybullet", "eclipse-zenoh"} <= names
+    assert {"opencv-python-headless", "pybullet", "eclipse-zenoh"} <= names and set(ORT_BUILDS) <= names
+
+
+def test_exactly_one_onnxruntime_build_per_platform():
+    """onnxruntime and onnxruntime-openvino install the same module: their markers never both apply."""
+    reqs = [Requirement(r) for r in PYPROJECT["project"]["dependencies"]]
+    ort = [r for r in reqs if r.name in ORT_BUILDS]
+    assert sorted(r.name for r in ort) == sorted(ORT_BUILDS)
+    for plat, machine, want in (("linux", "x86_64", "onnxruntime-openvino"), ("linux", "aarch64", "onnxruntime"),
+                                ("darwin", "arm64", "onnxruntime"), ("win32", "AMD64", "onnxruntime")):
+        env = {"sys_platform": plat, "platform_machine": machine}
+        assert [r.name for r in ort if r.marker.evaluate(env)] == [want], (plat, machine)
+
+
+def test_install_script_removes_the_other_onnxruntime_build_first(tmp_path):
+    """A venv with the build this platform does not use loses both before the install, so the chosen one is
+    installed whole (not over the other's files); a venv without it is left alone."""
+    other = next(n for n in ORT_BUILDS if n != _this_platforms_ort())
+    calls = _installs(recorded_pip_calls(tmp_path, "-q", installed=(other,)))
+    assert calls == [["uninstall", "-y", "-q", *ORT_BUILDS], ["install", "-q", ".[sim,ur]"]]
+    again = tmp_path / "again"
+    again.mkdir()
+    assert _installs(recorded_pip_calls(again, installed=(_this_platforms_ort(),))) == [["install", ".[sim,ur]"]]
 
 
 def test_runtime_install_set_resolves_without_torch(tmp_path):
     """pip resolves the script's install (dry run, all packages as if none were installed)."""
-    (call,) = recorded_pip_calls(tmp_path)
+    (call,) = _installs(recorded_pip_calls(tmp_path))
     report = tmp_path / "report.json"
     cmd = [sys.executable, "-m", "pip", call[0], "--dry-run", "--ignore-installed", "-q", "--report", str(report),
            *call[1:]]
@@ -372,5 +413,6 @@ def test_runtime_install_set_resolves_without_torch(tmp_path):
         pytest.skip("no package index reachable: " + r.stderr.strip().splitlines()[-1])
     assert r.returncode == 0, r.stderr[-3000:]
     names = {i["metadata"]["name"].lower() for i in json.loads(report.read_text())["install"]}
-    assert {"onnxruntime", "opencv-python-headless", "pybullet", "eclipse-zenoh", "fsg-cell"} <= names
+    assert {"opencv-python-headless", "pybullet", "eclipse-zenoh", "fsg-cell"} <= names
+    assert names & set(ORT_BUILDS) == {_this_platforms_ort()}, names
     assert not {n for n in names if n == "torch" or n.startswith("nvidia-") or n == "triton"}, names

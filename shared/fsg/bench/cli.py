@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..ort_session import add_runtime_args
+
 FULL = {"trials": 5, "height_trials": 5, "model_repeats": 50, "serve_requests": 200, "clutter_objects": 5,
         "clutter_rounds": 10}
 REDUCED = {"trials": 1, "height_trials": 2, "model_repeats": 10, "serve_requests": 20, "objects": 6,
@@ -54,11 +56,21 @@ def register(sub) -> None:
     m.add_argument("--threads", type=int, default=2)
     m.add_argument("--repeats", type=int, default=FULL["model_repeats"])
     m.add_argument("--eval-scenes", type=int, default=100)
+    m.add_argument("--ood-data", default=None, help="an out-of-distribution split, scored like --data")
+    m.add_argument("--write-cards", action="store_true",
+                   help="record the bf16 parity verdict in each card's 'runtime' key (keeps provider auto off "
+                        "bf16 where it failed)")
+    add_runtime_args(m, None, None)
     m.set_defaults(func=_model)
 
     s = bs.add_parser("serve", help="POST /grasp latency at concurrency 1, 2, 4, 8 vs the bare session")
     common(s, "bench-results/serve_bench.json")
     s.add_argument("--requests", type=int, default=FULL["serve_requests"])
+    s.add_argument("--model", default="fsg")
+    s.add_argument("--threads", type=int, default=0, help="the service's intra-op threads (0 = default)")
+    s.add_argument("--workers", type=int, default=1, help="the service's worker threads")
+    s.add_argument("--concurrency", type=int, nargs="+", default=[1, 2, 4, 8])
+    add_runtime_args(s, "auto", "auto")
     s.set_defaults(func=_serve)
 
     a = bs.add_parser("all", help="every benchmark (use --reduced for the minutes-long version of make bench)")
@@ -105,7 +117,9 @@ def _model(args) -> int:
     names = args.names or ["fsg", "ggcnn2-rgbd", "ggcnn2-depth"]
     model_bench.run(names, args.models, args.data, args.threads, args.repeats, seed=args.seed,
                     json_path=args.json or str(Path(args.out) / "model_bench.json"),
-                    eval_scenes=args.eval_scenes, work_dir=str(Path(args.out) / "int8"))
+                    eval_scenes=args.eval_scenes, work_dir=str(Path(args.out) / "int8"),
+                    ood_dir=args.ood_data, update_cards=args.write_cards, provider=args.provider,
+                    precision=args.precision)
     return 0
 
 
@@ -113,7 +127,10 @@ def _serve(args) -> int:
     from fsg_inference import bench as serve_bench
 
     return int(serve_bench.main(json_path=args.json or str(Path(args.out) / "serve_bench.json"),
-                                seed=args.seed, requests=args.requests, models_dir=args.models) or 0)
+                                seed=args.seed, requests=args.requests, models_dir=args.models,
+                                model=args.model, threads=args.threads, workers=args.workers,
+                                concurrencies=args.concurrency, provider=args.provider,
+                                precision=args.precision) or 0)
 
 
 def _all(args) -> int:
@@ -122,9 +139,11 @@ def _all(args) -> int:
     ns = argparse.Namespace
     _model(ns(names=None, models=args.models, data=args.data, threads=2, repeats=cfg["model_repeats"],
               seed=args.seed, json=str(out / "model_bench.json"), out=args.out,
-              eval_scenes=20 if args.reduced else 100))
+              eval_scenes=20 if args.reduced else 100, ood_data=None, write_cards=False, provider=None,
+              precision=None))
     _serve(ns(json=str(out / "serve_bench.json"), seed=args.seed, requests=cfg["serve_requests"],
-              models=args.models, out=args.out))
+              models=args.models, out=args.out, model="fsg", threads=0, workers=1, concurrency=[1, 2, 4, 8],
+              provider="auto", precision="auto"))
     objects = None
     if args.reduced:
         from ..sim.objects import object_library

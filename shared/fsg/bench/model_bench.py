@@ -2,9 +2,16 @@
 
 Variants: torch eager fp32, torch eager bf16 autocast, onnxruntime fp32 (the shipped file) and
 onnxruntime int8 (static QDQ quantisation calibrated on real test inputs). The int8 variant is
-accepted only if its top-1 grasp accuracy on the test split stays within 1 point of fp32
-(`accuracy_tolerance`); the verdict is part of the result. Times are per single 300 x 300
-image (batch 1), milliseconds, median and p90 over `repeats` after `warmup` runs.
+accepted only if its top-1 grasp accuracy on the test split stays within 1 point of fp32; the
+verdict is part of the result. Times are per single 300 x 300 image (batch 1), milliseconds,
+median, p90 and p95 over `repeats` after `warmup` runs.
+
+Execution providers (`RUNTIMES`, fsg.ort_session): CPU provider fp32, OpenVINO fp32 and OpenVINO
+bf16, each timed and scored (top-1, height MAE) on the test split (and an out-of-distribution
+split, `ood_dir`, when given) against the CPU provider in fp32. Parity (`parity`): top-1 at most
+`PARITY_TOP1_POINTS` lower and height MAE at most `PARITY_HEIGHT_MM` higher. `write_cards` records
+the bf16 verdict in each model card's `runtime` key, which keeps provider `auto` off bf16 for a
+model that failed it.
 """
 
 from __future__ import annotations
@@ -16,9 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..ort_session import make_session
 from .report import print_table, write_json
 
 VARIANTS = ("torch-fp32", "torch-bf16", "ort-fp32", "ort-int8")
+RUNTIMES = (("cpu", "fp32"), ("openvino", "fp32"), ("openvino", "bf16"))
+PARITY_TOP1_POINTS = 1.0
+PARITY_HEIGHT_MM = 0.5
 
 
 def _time(fn, repeats: int, warmup: int) -> dict:
@@ -31,7 +42,7 @@ def _time(fn, repeats: int, warmup: int) -> dict:
         ts.append((time.perf_counter() - t) * 1000)
     ts.sort()
     return {"median_ms": round(statistics.median(ts), 3), "p90_ms": round(ts[int(0.9 * (len(ts) - 1))], 3),
-            "min_ms": round(ts[0], 3)}
+            "p95_ms": round(ts[int(0.95 * (len(ts) - 1))], 3), "min_ms": round(ts[0], 3)}
 
 
 def _test_samples(data_dir: str | None, n: int):
@@ -73,17 +84,76 @@ def quantize_int8(fp32_path: Path, out_path: Path, calib: list[np.ndarray]) -> P
     return out_path
 
 
-def _ort_session(path: Path, threads: int):
+def parity(ref: dict, other: dict) -> dict:
+    """`other`'s fsg-eval metrics against the reference `ref` (CPU provider fp32) by the parity rule."""
+    d_top1 = 100 * (other["grasp_accuracy"] - ref["grasp_accuracy"])
+    a, b = ref.get("height_mae_mm"), other.get("height_mae_mm")
+    d_h = None if a is None or b is None else b - a
+    ok = d_top1 >= -PARITY_TOP1_POINTS - 1e-9 and (d_h is None or d_h <= PARITY_HEIGHT_MM + 1e-9)
+    return {"top1_delta_points": round(d_top1, 2), "height_mae_delta_mm": None if d_h is None else round(d_h, 3),
+            "ok": bool(ok)}
+
+
+def runtime_record(ref: dict[str, dict], bf16: dict[str, dict], onnx_sha256: str) -> dict:
+    """A card's `runtime` key: the bf16 verdict from fsg-eval metrics per split, CPU fp32 vs OpenVINO bf16."""
     import onnxruntime as ort
 
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+    checks = {split: {"scenes": ref[split]["scenes"], "top1_fp32": ref[split]["grasp_accuracy"],
+                      "top1_bf16": bf16[split]["grasp_accuracy"],
+                      "height_mae_mm_fp32": ref[split]["height_mae_mm"],
+                      "height_mae_mm_bf16": bf16[split]["height_mae_mm"], **parity(ref[split], bf16[split])}
+              for split in ref}
+    return {"bf16_parity": all(c["ok"] for c in checks.values()), "onnx_sha256": onnx_sha256,
+            "provider": "openvino", "precision": "bf16", "onnxruntime": ort.__version__,
+            "rule": f"top-1 at most {PARITY_TOP1_POINTS:g} point lower and height MAE at most "
+                    f"{PARITY_HEIGHT_MM:g} mm higher than the CPU provider in fp32", "checks": checks}
+
+
+def check_bf16(onnx_path: Path, card: dict, suites: dict[str, list], ref: dict[str, dict], threads: int) -> dict | None:
+    """The `runtime` record of `onnx_path` (fsg release): OpenVINO bf16 scored on `suites` against the CPU
+    fp32 metrics `ref`; None where no OpenVINO bf16 session starts or there is nothing to score."""
+    from ..train.evaluate import evaluate_model
+
+    if not any(suites.values()):
+        return None
+    bf16 = {k: evaluate_model(onnx_path, v, card, threads, False, "openvino", "bf16") for k, v in suites.items() if v}
+    if any(m["provider"] != "openvino" for m in bf16.values()):
+        return None
+    return runtime_record({k: ref[k] for k in bf16}, bf16, card.get("onnx_sha256", ""))
+
+
+def select_runtimes(provider: str | None = None, precision: str | None = None) -> list[tuple[str, str]]:
+    """RUNTIMES matching `provider` / `precision` (None or auto: any), always led by the CPU fp32 reference."""
+    return [rt for rt in RUNTIMES if rt == RUNTIMES[0] or (provider in (None, "auto", rt[0])
+                                                           and precision in (None, "auto", rt[1]))]
+
+
+def bench_runtimes(onnx_path: Path, card: dict, x: np.ndarray, suites: dict[str, list], threads: int,
+                   repeats: int, warmup: int, runtimes=RUNTIMES) -> list[dict]:
+    """One entry per runtime (CPU fp32 first): what ran, latency, per split fsg-eval metrics and parity."""
+    from ..train.evaluate import evaluate_model
+
+    out, ref = [], {}
+    for provider, precision in runtimes:
+        sess = make_session(onnx_path, provider, precision, threads)
+        entry = {"provider": provider, "precision": precision, "ran": f"{sess.provider} {sess.precision}",
+                 "latency": _time(lambda s=sess.session: s.run(None, {"input": x}), repeats, warmup), "splits": {}}
+        if (sess.provider, sess.precision) == (provider, precision):
+            for split, samples in suites.items():
+                if not samples:
+                    continue
+                m = evaluate_model(onnx_path, samples, card, threads, False, provider, precision)
+                ref.setdefault(split, m)
+                entry["splits"][split] = {"scenes": m["scenes"], "top1": m["grasp_accuracy"],
+                                          "height_mae_mm": m["height_mae_mm"], "metrics": m,
+                                          "parity": parity(ref[split], m)}
+        out.append(entry)
+    return out
 
 
 def bench_model(name: str, models_dir: Path, data_dir: str | None, threads: int, repeats: int,
-                warmup: int, seed: int, work_dir: Path, eval_scenes: int) -> dict:
+                warmup: int, seed: int, work_dir: Path, eval_scenes: int, ood_dir: str | None = None,
+                runtimes=RUNTIMES) -> dict:
     card = json.loads((models_dir / f"{name}.json").read_text())
     onnx_path = models_dir / f"{name}.onnx"
     c = len(card["input"]["channels"])
@@ -118,16 +188,22 @@ def bench_model(name: str, models_dir: Path, data_dir: str | None, threads: int,
         row["torch-bf16"] = _time(bf16, repeats, warmup)
     except ImportError:
         row["torch-fp32"] = row["torch-bf16"] = None
-    sess = _ort_session(onnx_path, threads)
-    row["ort-fp32"] = _time(lambda: sess.run(None, {"input": x}), repeats, warmup)
-    # int8: quantise, time, and check accuracy against fp32 on the test split
-    work_dir.mkdir(parents=True, exist_ok=True)
     loaded = _test_samples(data_dir, eval_scenes + 16)
     samples, calib = loaded[:eval_scenes], loaded[eval_scenes:]  # calibrate on scenes not scored
+    suites = {"test": samples, "ood": _test_samples(ood_dir, eval_scenes)}
+    row["runtimes"] = bench_runtimes(onnx_path, card, x, suites, threads, repeats, warmup, runtimes)
+    row["ort-fp32"] = row["runtimes"][0]["latency"]  # the CPU provider in fp32
+    # int8: quantise, time, and check accuracy against fp32 on the test split
+    work_dir.mkdir(parents=True, exist_ok=True)
     q_path = quantize_int8(onnx_path, work_dir / f"{name}.int8.onnx", _calibration_inputs(card, calib, 16, seed))
-    qs = _ort_session(q_path, threads)
+    qs = make_session(q_path, "cpu", "fp32", threads).session
     row["ort-int8"] = _time(lambda: qs.run(None, {"input": x}), repeats, warmup)
     row["int8_accuracy"] = _int8_verdict(onnx_path, q_path, card, samples, threads)
+    bf16 = next((r for r in row["runtimes"] if (r["provider"], r["precision"]) == ("openvino", "bf16")), None)
+    ref = row["runtimes"][0]["splits"]
+    row["runtime_record"] = (runtime_record({k: v["metrics"] for k, v in ref.items()},
+                                            {k: v["metrics"] for k, v in bf16["splits"].items()},
+                                            card.get("onnx_sha256", "")) if bf16 and bf16["splits"] else None)
     return row
 
 
@@ -144,20 +220,62 @@ def _int8_verdict(fp32: Path, int8: Path, card: dict, samples, threads: int) -> 
 
 def run(models: list[str], models_dir: str, data_dir: str | None, threads: int = 2, repeats: int = 30,
         warmup: int = 5, seed: int = 0, json_path: str | None = None, eval_scenes: int = 100,
-        work_dir: str = "bench-results/int8") -> dict:
+        work_dir: str = "bench-results/int8", ood_dir: str | None = None, update_cards: bool = False,
+        provider: str | None = None, precision: str | None = None) -> dict:
     from tqdm import tqdm
 
     rows = []
     for name in tqdm(models, desc="bench model", unit="model"):
         rows.append(bench_model(name, Path(models_dir), data_dir, threads, repeats, warmup, seed,
-                                Path(work_dir), eval_scenes))
+                                Path(work_dir), eval_scenes, ood_dir, select_runtimes(provider, precision)))
     table = [[r["model"]] + [f"{r[v]['median_ms']:.1f}" if r.get(v) else "n/a" for v in VARIANTS]
              + [_verdict_text(r["int8_accuracy"])] for r in rows]
     print_table(["model", *[f"{v} ms" for v in VARIANTS], "int8 accepted"], table)
-    result = {"threads": threads, "repeats": repeats, "seed": seed, "rows": rows}
+    print_table(["model", "provider", "precision", "ran", "p50 ms", "p95 ms", "split", "top-1 %",
+                 "d top-1 pts", "height MAE mm", "d MAE mm", "parity"], runtime_table(rows))
+    result = {"threads": threads, "repeats": repeats, "seed": seed, "rows": rows,
+              "parity_rule": {"top1_points": PARITY_TOP1_POINTS, "height_mae_mm": PARITY_HEIGHT_MM}}
+    if update_cards:
+        result["cards_written"] = write_cards(rows, Path(models_dir))
     if json_path:
         write_json(json_path, result)
     return result
+
+
+def runtime_table(rows: list[dict]) -> list[list]:
+    """Rows of the provider / precision table: one per model, runtime and split scored."""
+    def f(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    out = []
+    for r in rows:
+        for rt in r["runtimes"]:
+            lat = rt["latency"]
+            head = [r["model"], rt["provider"], rt["precision"], rt["ran"], f"{lat['median_ms']:.1f}",
+                    f"{lat['p95_ms']:.1f}"]
+            if not rt["splits"]:
+                out.append(head + ["-", "-", "-", "-", "-", "unchecked"])
+            for split, sp in rt["splits"].items():
+                p = sp["parity"]
+                out.append(head + [split, f(100 * sp["top1"], ".1f"), f(p["top1_delta_points"], "+.1f"),
+                                   f(sp["height_mae_mm"], ".2f"), f(p["height_mae_delta_mm"], "+.2f"),
+                                   "yes" if p["ok"] else "NO"])
+    return out
+
+
+def write_cards(rows: list[dict], models_dir: Path) -> list[str]:
+    """Record each model's bf16 verdict in the `runtime` key of models_dir/<name>.json (only that key
+    changes; the card is read again just before it is written). Returns the cards written."""
+    written = []
+    for r in rows:
+        if r.get("runtime_record") is None:
+            continue
+        path = models_dir / f"{r['model']}.json"
+        card = json.loads(path.read_text())
+        card["runtime"] = r["runtime_record"]
+        path.write_text(json.dumps(card, indent=2) + "\n")
+        written.append(str(path))
+    return written
 
 
 def _verdict_text(v: dict) -> str:
