@@ -44,6 +44,8 @@ class HandSettings(BaseModel):
     h_c: float = 0.015
     grip_depth: float = 0.035  # primitive 2 closes this far below the top (a lying 6-7 cm bottle at its equator)
     agree_tol: float = 0.015
+    sigma_k: float = 2.0  # plausible heights h* +- sigma_k x the plan's sigma_m
+    finger_reach: float = 0.095  # fingertips at most this far below a top (palm 100.9 mm above them)
     min_width: float = 0.003
     # A plan width is the object's extent plus an 8 mm finger margin each side (fsg.sim.labels).
     # The soft gripper opens to the plan width + 0.02 m, saturated at its 0.11 m gap, so a plan is
@@ -53,7 +55,8 @@ class HandSettings(BaseModel):
     flat_pressure: float = Field(1.0, gt=0, le=1)  # primitive 1 (flat / small, close while lifting)
 
     def constants(self) -> HandConstants:
-        return HandConstants(z1=self.z1, h_c=self.h_c, grip_depth=self.grip_depth, agree_tol=self.agree_tol)
+        return HandConstants(z1=self.z1, h_c=self.h_c, grip_depth=self.grip_depth, agree_tol=self.agree_tol,
+                             sigma_k=self.sigma_k, finger_reach=self.finger_reach)
 
 
 class WorkspaceSettings(BaseModel):

@@ -287,8 +287,9 @@ class Worker:
         reason = self.validate(plan)
         if reason is None:
             try:
-                choice = select_primitive(plan.heights.predicted_m, plan.heights.measured_m, self.hand,
-                                          rule=plan.z_rule) if plan.use_primitives else None
+                h = plan.heights
+                choice = select_primitive(h.predicted_m, h.measured_m, self.hand, rule=plan.z_rule,
+                                          h_sigma=h.sigma_m) if plan.use_primitives else None
             except GeometryError as exc:
                 reason = f"invalid heights: {exc}"
             ws = self.config.workspace

@@ -113,10 +113,12 @@ class PixelPose(BaseModel):
 
 
 class Heights(BaseModel):
-    """h* (network) and h_m (depth reading) above the table, metres; measured is null when missing."""
+    """h* (network) and h_m (depth reading) above the table, metres; measured is null when missing;
+    sigma_m: the network's standard deviation of h* (m), null for a model without one."""
 
     predicted_m: float | None
     measured_m: float | None
+    sigma_m: float | None = None
 
 
 class PrimitiveOut(BaseModel):
@@ -188,10 +190,12 @@ class PlanGrasp(BaseModel):
 
 
 class PlanHeights(BaseModel):
-    """h* and h_m above the table plane (m); measured_m null when the depth reading was missing."""
+    """h* and h_m above the table plane (m); measured_m null when the depth reading was missing;
+    sigma_m: standard deviation of h* (m, >= 0); null: the primitive choice ignores uncertainty."""
 
     predicted_m: FiniteFloat
     measured_m: FiniteFloat | None = None
+    sigma_m: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
 
 
 class FrameInfo(BaseModel):

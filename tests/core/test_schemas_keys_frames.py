@@ -50,6 +50,21 @@ def test_plan_rejects_bad_fields():
         _plan().model_copy(update={}).model_validate({**json.loads(dumps(_plan())), "job_id": "a/b"})
 
 
+def test_height_sigma_is_optional_and_validated():
+    assert _plan().heights.sigma_m is None  # plans without it (older senders) still parse
+    p = _plan().model_copy(update={"heights": PlanHeights(predicted_m=0.05, measured_m=None, sigma_m=0.004)})
+    assert loads(GraspPlan, dumps(p)).heights.sigma_m == 0.004
+    for bad in ('-0.001', 'NaN', 'Infinity'):
+        payload = dumps(p).decode().replace('"sigma_m":0.004', f'"sigma_m":{bad}')
+        with pytest.raises(ValidationError, match="sigma_m"):
+            loads(GraspPlan, payload)
+    from fsg.schemas import GraspOut, Heights
+
+    assert list(Heights.model_fields) == ["predicted_m", "measured_m", "sigma_m"]
+    assert Heights(predicted_m=0.05, measured_m=None).sigma_m is None
+    assert GraspOut.model_json_schema()["$defs"]["Heights"]["properties"]["sigma_m"]
+
+
 def test_camera_info_validation():
     CameraInfo(fx=600, fy=600, cx=320, cy=240)
     with pytest.raises(ValidationError, match="fx"):

@@ -27,10 +27,13 @@ def register(sub) -> None:
     common(g, "bench-results/grasp_bench.json")
     g.add_argument("--model", action="append", dest="methods", default=None,
                    help="method to run (repeatable): fsg, ggcnn2-rgbd, ggcnn2-depth, or an ablation "
-                        "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-ideal-sensor)")
+                        "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-ideal-sensor, fsg-sigma-off)")
     g.add_argument("--trials", type=int, default=FULL["trials"], help="trials per object (paper: 5)")
     g.add_argument("--objects", nargs="*", default=None, help="shape ids or families (default: all 24)")
     g.add_argument("--ablations", action="store_true", help="also run the ablations")
+    g.add_argument("--height-sigma", choices=["on", "off"], default="on",
+                   help="off: plans leave out the height's sigma, so the primitive choice ignores the "
+                        "uncertainty (labels get ' (sigma off)'; the ablation fsg-sigma-off does it for FSG alone)")
     g.add_argument("--clutter", type=int, default=0, metavar="N",
                    help="clutter mode: drop N objects per round and clear the table (default 0: isolated objects)")
     g.add_argument("--rounds", type=int, default=10, help="clutter mode: rounds per method")
@@ -87,13 +90,15 @@ def _grasp(args) -> int:
     methods = args.methods or list(grasp_bench.METHODS)
     if args.ablations:
         methods += [m for m in grasp_bench.ABLATIONS if m not in methods]
+    sigma = getattr(args, "height_sigma", "on") == "on"  # off: the uncertainty ablation
     if getattr(args, "clutter", 0):
         from . import clutter
 
         clutter.run(methods, args.clutter, args.rounds, args.seed, args.max_failures, args.out,
-                    args.json or str(Path(args.out) / "clutter_bench.json"), args.models)
+                    args.json or str(Path(args.out) / "clutter_bench.json"), args.models, height_sigma=sigma)
         return 0
-    grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models)
+    grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models,
+                    height_sigma=sigma)
     return 0
 
 

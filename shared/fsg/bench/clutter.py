@@ -78,8 +78,9 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
 
 def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, max_failures: int = 3,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
-        cell_factory=None) -> dict:
-    """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON."""
+        cell_factory=None, height_sigma: bool = True) -> dict:
+    """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON
+    (height_sigma=False: no method passes the height's sigma to the executor)."""
     from tqdm import tqdm
 
     from ..sim.objects import object_library
@@ -87,7 +88,7 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
     specs = object_library("test")
     plan = make_rounds(len(specs), objects, rounds, seed)
     results: dict[str, dict] = {}
-    with MethodCells(cell_factory, seed, models_dir) as cells:
+    with MethodCells(cell_factory, seed, models_dir, height_sigma) as cells:
         for key in methods:
             m, cell = cells.get(key)
             recs = []

@@ -5,13 +5,15 @@ through the running inference service (POST /grasp over HTTP, the chosen model);
 becomes a GraspPlan on Zenoh; the executor runs it on the PyBullet UR5 with the soft gripper and
 the world judges success (lifted >= 10 cm, held 2 s, released into the basket). FSG executes its
 primitives; the GG-CNN2 baselines read z from the measured depth (`use_primitives=False`), as in
-the paper. Same seed, same trial scenes for every method.
+the paper. Same seed, same trial scenes for every method. The plan carries the answer's
+height.sigma_m (the uncertainty-aware primitive choice) unless the method ignores it
+(`fsg-sigma-off`, or `--height-sigma off` for every method).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +25,15 @@ from .trials import CATEGORY_ORDER, Trial, make_trials, summarise
 
 @dataclass(frozen=True)
 class Method:
-    """A benchmarked method: model, whether it uses the primitives, the z2 rule, the sensor."""
+    """A benchmarked method: model, whether it uses the primitives, the z2 rule, the sensor, whether
+    the plan passes the height's sigma on (the uncertainty-aware primitive choice)."""
 
     label: str
     model: str
     use_primitives: bool = True
     z_rule: str = "paper"
     sensor: str = "fuzzy"
+    height_sigma: bool = True
 
 
 METHODS = {
@@ -42,28 +46,38 @@ ABLATIONS = {
     "fsg-z-predicted": Method("FSG, z2 rule: predicted height only", "fsg", True, "predicted"),
     "fsg-z-consistent": Method("FSG, z2 rule: measured if consistent with h*", "fsg", True, "consistent"),
     "fsg-ideal-sensor": Method("FSG on the ideal sensor", "fsg", True, "paper", "ideal"),
+    "fsg-sigma-off": Method("FSG, height sigma ignored", "fsg", True, "paper", height_sigma=False),
 }
+
+
+def without_sigma(m: Method) -> Method:
+    """`m` with the height's sigma left out of its plans (labelled so, where it uses the primitives)."""
+    if not m.height_sigma or not m.use_primitives:
+        return replace(m, height_sigma=False)
+    return replace(m, height_sigma=False, label=f"{m.label} (sigma off)")
 
 
 class MethodCells:
     """The cells of one benchmark run: a method (key of METHODS / ABLATIONS) gets the cell of its
     sensor model, made on first use by `factory(sensor)` and shared with the other methods on that
-    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg.bench.cell)."""
+    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg.bench.cell).
+    height_sigma=False: every method ignores the height's sigma (`without_sigma`)."""
 
-    def __init__(self, factory=None, seed: int = 0, models_dir: str = "models"):
+    def __init__(self, factory=None, seed: int = 0, models_dir: str = "models", height_sigma: bool = True):
         if factory is None:
             from .cell import SimCell
 
             def factory(sensor):
                 return SimCell(sensor=sensor, seed=seed, models_dir=models_dir)
         self.factory = factory
+        self.height_sigma = height_sigma
         self.cells: dict[str, object] = {}
 
     def get(self, key: str) -> tuple[Method, object]:
         catalogue = {**METHODS, **ABLATIONS}
         if key not in catalogue:
             raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
-        m = catalogue[key]
+        m = catalogue[key] if self.height_sigma else without_sigma(catalogue[key])
         if m.sensor not in self.cells:
             self.cells[m.sensor] = self.factory(m.sensor)
         return m, self.cells[m.sensor]
@@ -83,11 +97,12 @@ def plan_from_grasp(top: dict, method: Method, cell: str, request_id: str | None
         return None
     h = top["height"]
     pred = h["predicted_m"] if h["predicted_m"] is not None else (h["measured_m"] or 0.0)
+    sigma = h.get("sigma_m") if method.height_sigma else None
     return GraspPlan(
         job_id=new_job_id(), cell=cell,
         grasp=PlanGrasp(x=w["x"], y=w["y"], z=w["z"], yaw_rad=w["yaw_rad"], width_m=w["width_m"],
                         quality=top["quality"]),
-        heights=PlanHeights(predicted_m=pred, measured_m=h["measured_m"]),
+        heights=PlanHeights(predicted_m=pred, measured_m=h["measured_m"], sigma_m=sigma),
         frame=FrameInfo(table_z_m=0.0, camera_id="sim"),
         use_primitives=method.use_primitives, z_rule=method.z_rule, source=method.model, request_id=request_id)
 
@@ -207,8 +222,9 @@ def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items:
 
 def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
-        max_trials: int | None = None, cell_factory=None) -> dict:
-    """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials."""
+        max_trials: int | None = None, cell_factory=None, height_sigma: bool = True) -> dict:
+    """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials;
+    height_sigma=False: no method passes the height's sigma to the executor."""
     from tqdm import tqdm
 
     from ..sim.objects import object_library
@@ -220,7 +236,7 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results, failures, records_all = {}, [], {}
-    with MethodCells(cell_factory, seed, models_dir) as cells:
+    with MethodCells(cell_factory, seed, models_dir, height_sigma) as cells:
         for key in methods:
             m, cell = cells.get(key)
             recs = []
