@@ -30,7 +30,11 @@ def check_answer(body: dict, top_k: int, w: int = 640, h: int = 480, world: bool
         assert -math.pi / 2 - 1e-9 < p["angle_rad"] <= math.pi / 2 + 1e-9
         # pixel coordinates are in the uploaded image: inside the default centred crop
         assert 170 <= p["x"] < 470 and 90 <= p["y"] < 390
-        assert set(g["height"]) == {"predicted_m", "measured_m"}
+        assert set(g["height"]) == {"predicted_m", "measured_m", "sigma_m"}
+        if body["model"]["name"] == "fsg":  # its height head predicts its own spread (1 sigma, m)
+            assert g["height"]["sigma_m"] is not None and 0 < g["height"]["sigma_m"] < 1.0
+        else:
+            assert g["height"]["sigma_m"] is None
         assert g["primitive"]["id"] in (1, 2) and g["primitive"]["name"] in ("flat_small", "normal")
         assert math.isfinite(g["primitive"]["close_height_m"])
         if world:
@@ -51,6 +55,12 @@ def test_grasp_png_ranked_fields(client, scene):
     body = r.json()
     check_answer(body, 5)
     assert body["model"]["name"] == "fsg" and body["job_id"] is None
+    # the metric view of the card: 1.4 mm/px on the table, its outline in the uploaded image's pixels
+    roi = body["roi"]
+    assert roi["ground_resolution_m"] == pytest.approx(0.0014)
+    (x0, y0), (x1, _), (_, y2) = roi["corners_px"][0], roi["corners_px"][1], roi["corners_px"][2]
+    assert x1 - x0 == pytest.approx(299 * 0.0014 * 609.7 / 1.0, rel=0.02)  # table 1.0 m away
+    assert y2 - y0 == pytest.approx(299 * 0.0014 * 608.6 / 1.0, rel=0.02)
     assert r.headers["x-request-id"] == body["request_id"]
 
 
