@@ -142,10 +142,12 @@ def _openvino_unavailable(device: str) -> str | None:
 
 
 def make_session(path: str | Path, provider: str = "auto", precision: str = "auto", threads: int = 0, *,
-                 bf16_parity: bool | None = None, device: str = "CPU", streams: int = 1) -> OrtSession:
+                 bf16_parity: bool | None = None, device: str = "CPU", streams: int = 1,
+                 options: dict | None = None) -> OrtSession:
     """An onnxruntime session of `path` on `provider` / `precision` (auto | cpu | openvino, auto | fp32 |
     bf16); `threads` 0 = the runtime's default; `streams`: OpenVINO inference streams (parallel
-    requests on one session). Falls back to the CPU provider, fp32, with one warning."""
+    requests on one session); `options`: further OpenVINO provider options (e.g. cache_dir). Falls
+    back to the CPU provider, fp32, with one warning."""
     import onnxruntime as ort
 
     prov, prec = resolve(provider, precision, bf16_parity)
@@ -155,7 +157,7 @@ def make_session(path: str | Path, provider: str = "auto", precision: str = "aut
         if reason is None:
             try:
                 sess = ort.InferenceSession(str(path), sess_options=so, providers=[
-                    (ORT_NAMES["openvino"], openvino_options(prec, threads, device, streams))])
+                    (ORT_NAMES["openvino"], {**openvino_options(prec, threads, device, streams), **(options or {})})])
                 if ORT_NAMES["openvino"] in sess.get_providers():
                     return OrtSession(sess, "openvino", prec)
                 reason = "onnxruntime could not create it (its log above says why)"

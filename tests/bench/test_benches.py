@@ -2,6 +2,7 @@
 executor (Zenoh, PyBullet UR5), seeded trials, JSON / Markdown / PNG outputs."""
 
 import json
+import shutil
 
 import pytest
 from fsg.bench import grasp_bench, height_bench, model_bench
@@ -66,6 +67,41 @@ def test_model_bench_times_every_runtime(random_models, tmp_path):
         assert row[v]["median_ms"] > 0
     assert row["int8_accuracy"]["checked"] is False  # no data given: stated, not invented
     assert (tmp_path / "int8" / "ggcnn2-depth.int8.onnx").exists()
+    assert [(r["provider"], r["precision"]) for r in row["runtimes"]] == list(model_bench.RUNTIMES)
+    assert all(r["latency"]["p95_ms"] >= r["latency"]["median_ms"] > 0 for r in row["runtimes"])
+    assert row["runtimes"][0]["ran"] == "cpu fp32" and row["ort-fp32"] == row["runtimes"][0]["latency"]
+    assert row["runtime_record"] is None  # nothing scored: no verdict for the card
+
+
+def test_model_bench_parity_on_test_scenes_and_the_card_record(random_models, tmp_path):
+    """Accuracy per provider / precision on real (generated) test scenes, parity against CPU fp32, and the
+    verdict written into the card's runtime key only."""
+    pytest.importorskip("pybullet")
+    from fsg.cli import main
+    from fsg.ort_session import card_bf16_parity
+
+    data, models = tmp_path / "test", tmp_path / "models"
+    shutil.copytree(random_models, models)
+    assert main(["data", "generate", "--out", str(data), "--split", "test", "--scenes", "3", "--seed", "2"]) == 0
+    before = json.loads((models / "ggcnn2-depth.json").read_text())
+    res = model_bench.run(["ggcnn2-depth"], str(models), str(data), threads=1, repeats=2, warmup=1,
+                          eval_scenes=2, work_dir=str(tmp_path / "int8"), update_cards=True,
+                          provider="openvino", precision="bf16")
+    (row,) = res["rows"]
+    ref, *others = row["runtimes"]
+    assert (ref["provider"], ref["precision"]) == ("cpu", "fp32") and ref["splits"]["test"]["parity"]["ok"]
+    assert [(r["provider"], r["precision"]) for r in others] == [("openvino", "bf16")]
+    after = json.loads((models / "ggcnn2-depth.json").read_text())
+    if others[0]["ran"] != "openvino bf16":  # no OpenVINO here: nothing measured, card unchanged
+        assert row["runtime_record"] is None and after == before
+        return
+    sp = others[0]["splits"]["test"]
+    assert sp["scenes"] == ref["splits"]["test"]["scenes"] and 0 <= sp["top1"] <= 1
+    rec = after.pop("runtime")
+    assert after == before  # only the runtime key changed
+    assert rec["bf16_parity"] == sp["parity"]["ok"] and rec["onnx_sha256"] == before["onnx_sha256"]
+    assert card_bf16_parity({**before, "runtime": rec}) is rec["bf16_parity"]
+    assert res["cards_written"] == [str(models / "ggcnn2-depth.json")]
 
 
 class _Borrowed:
@@ -120,3 +156,34 @@ def test_grasp_bench_outcomes_repeat_for_a_seed(random_models, tmp_path):
                                                                    models_dir=str(random_models)))
         runs.append([(r["object"], r["success"], r.get("pixel"), r["reason"]) for r in data["records"]["FSG"]])
     assert runs[0] == runs[1] and len(runs[0]) >= 2
+
+
+def _user_objects_file():
+    from pathlib import Path
+
+    return Path(__file__).parents[1] / "sim" / "user_objects_example" / "objects.yaml"
+
+
+def test_grasp_bench_on_user_objects_only(cell, tmp_path):
+    """`fsg bench grasp --objects-file FILE --trials N`: the protocol on the file's objects only."""
+    from fsg.sim.user_objects import load_objects_file
+
+    data = grasp_bench.run(["fsg"], trials_per_object=2, seed=1, objects=["steel_can"], out_dir=str(tmp_path),
+                           json_path=str(tmp_path / "u.json"), cell_factory=lambda sensor: _Borrowed(cell),
+                           specs=load_objects_file(_user_objects_file()))
+    recs = data["records"]["FSG"]
+    assert [r["object"] for r in recs] == ["user/steel_can"] * 2 and data["objects"] == 1
+    assert all(r["categories"] == ["specular"] and r["inference_ms"] > 0 for r in recs)
+
+
+def test_grasp_bench_cli_rejects_a_bad_objects_file_before_starting(tmp_path, capsys):
+    from fsg.cli import main
+
+    bad = tmp_path / "o.json"
+    bad.write_text('[{"name": "cup", "mesh": "cup.obj", "material": "plastic", "scale": -2}]')
+    assert main(["bench", "grasp", "--objects-file", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "objects[0] 'cup': scale: a positive number or [sx, sy, sz] expected, got -2" in err
+    assert "objects[0] 'cup': name: 'cup' is a built-in object family" in err
+    assert main(["bench", "grasp", "--objects-file", str(_user_objects_file()), "--clutter", "3"]) == 2
+    assert not list(tmp_path.glob("grasp_bench*"))

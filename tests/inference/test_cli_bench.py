@@ -50,5 +50,15 @@ def test_bench_serve_small(models_dir, tmp_path):
         assert lv["p50"] <= lv["p95"] <= lv["p99"]
         assert lv["p50"] >= lv["server_stage_p50_ms"]["inference"]
     assert saved["p50_c1_over_bare"] == res["p50_c1_over_bare"] > 0
+    # the bare CPU fp32 session always, OpenVINO bf16 where it starts, and the service's own runtime
+    from fsg.ort_session import make_session
+
+    ov = make_session(models_dir / "ggcnn2-depth.onnx", "openvino", "bf16", 1)
+    assert set(saved["bare_sessions_ms"]) == {"cpu-fp32", f"{ov.provider}-{ov.precision}",
+                                              f"{saved['provider']}-{saved['precision']}"}
+    assert saved["bare_session_ms"] == saved["bare_sessions_ms"][f"{saved['provider']}-{saved['precision']}"]
+    assert set(saved["targets"]) == set(bench.TARGETS)
+    assert saved["targets"]["c1_p50_over_bare_cpu_fp32"]["value"] > 0
+    assert saved["targets"]["c4_requests_per_s"]["value"] is None  # concurrency 4 was not run
     table = bench.format_table(res)
-    assert "bare onnxruntime session" in table and "p50 at concurrency 1" in table
+    assert "bare onnxruntime session cpu-fp32" in table and "p50 at concurrency 1" in table

@@ -17,6 +17,7 @@ model that failed it.
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import time
 from pathlib import Path
@@ -42,7 +43,7 @@ def _time(fn, repeats: int, warmup: int) -> dict:
         ts.append((time.perf_counter() - t) * 1000)
     ts.sort()
     return {"median_ms": round(statistics.median(ts), 3), "p90_ms": round(ts[int(0.9 * (len(ts) - 1))], 3),
-            "p95_ms": round(ts[int(0.95 * (len(ts) - 1))], 3), "min_ms": round(ts[0], 3)}
+            "p95_ms": round(ts[math.ceil(0.95 * len(ts)) - 1], 3), "min_ms": round(ts[0], 3)}
 
 
 def _test_samples(data_dir: str | None, n: int):
