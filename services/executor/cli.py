@@ -31,7 +31,11 @@ def register(subparsers) -> None:
     _zenoh_args(run, listen_default=True)
     run.add_argument("--journal", default=None, help="SQLite journal path (default executor-journal.sqlite)")
     run.add_argument("--queue", type=int, default=None, help="queue capacity")
-    run.add_argument("--scene", default=None, help="sim: object families to drop at start, comma-separated")
+    run.add_argument("--scene", default=None,
+                     help="sim: object families (or --objects-file names) to drop at start, comma-separated")
+    run.add_argument("--objects-file", default=None, metavar="FILE",
+                     help="sim: YAML / JSON file of user objects (name, mesh, scale, material, mass_kg); "
+                          "--scene and the sim reset accept their names")
     run.add_argument("--seed", type=int, default=None, help="sim: world seed")
     run.add_argument("--sensor", choices=["fuzzy", "ideal"], default=None, help="sim: depth sensor model")
     run.add_argument("--camera-id", default=None, help="sim: id of the served camera (default sim0)")
@@ -47,7 +51,7 @@ def register(subparsers) -> None:
     hc = exsub.add_parser("hand-check", help="success rates of the sim soft hand on ground-truth labels")
     hc.add_argument("--trials", type=int, default=10, help="trials per object class")
     hc.add_argument("--classes", default="", help="comma-separated classes (default all five)")
-    hc.add_argument("--split", choices=["train", "test"], default="test")
+    hc.add_argument("--split", choices=["train", "test", "holdout"], default="test")
     hc.add_argument("--arm", choices=["floating", "ur5"], default="ur5")
     hc.add_argument("--seed", type=int, default=0)
     hc.add_argument("--out", default=None, help="write the markdown table to this file")
@@ -84,7 +88,7 @@ def build_config(args):
     if getattr(args, "multicast_scouting", None):
         z.multicast_scouting = True
     sim = cfg.sim.model_copy()
-    for attr in ("scene", "seed", "sensor", "camera_id", "gui"):
+    for attr in ("scene", "seed", "sensor", "camera_id", "gui", "objects_file"):
         v = getattr(args, attr, None)
         if v is not None:
             setattr(sim, attr, v)
@@ -98,12 +102,15 @@ def build_config(args):
 
 
 def build_adapter(cfg):
-    """The adapter a config asks for (sim: a SimWorld with the configured scene dropped)."""
+    """The adapter a config asks for (sim: a SimWorld with the configured scene dropped; a bad
+    objects file raises fsg.sim.user_objects.ObjectsFileError before anything is built)."""
     if cfg.adapter == "sim":
         from fsg.sim.scene import SimWorld
+        from fsg.sim.user_objects import load_objects_file
 
         from .adapters.sim import SimAdapter
         from .worker import reset_scene
+        user = load_objects_file(cfg.sim.objects_file) if cfg.sim.objects_file else []
         client = None
         if cfg.sim.gui:
             import pybullet as pb
@@ -111,7 +118,8 @@ def build_adapter(cfg):
             if client < 0:
                 raise RuntimeError("sim.gui: cannot open the PyBullet GUI (no display?); run headless without --gui")
         world = SimWorld(seed=cfg.sim.seed, sensor=cfg.sim.sensor, client=client)
-        adapter = SimAdapter(world, camera_id=cfg.sim.camera_id, realtime=cfg.sim.realtime or cfg.sim.gui)
+        adapter = SimAdapter(world, camera_id=cfg.sim.camera_id, realtime=cfg.sim.realtime or cfg.sim.gui,
+                             objects=user)
         adapter._own_world = True
         families = [f for f in cfg.sim.scene.split(",") if f]
         if families:
@@ -128,7 +136,11 @@ def build_adapter(cfg):
 def _cmd_run(args) -> int:
     from .worker import Worker
     cfg = build_config(args)
-    adapter = build_adapter(cfg)
+    try:
+        adapter = build_adapter(cfg)
+    except ValueError as exc:  # ObjectsFileError, an unknown --scene family
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     worker = Worker(cfg, adapter)
 
     def _on_signal(signum, _frame):

@@ -11,7 +11,8 @@ Zenoh entities (keys of `fsg.keys`, cell = `config.cell`, id = `config.executor_
 - with a camera-serving adapter (simulation): queryable `fsg/<cell>/camera/<camera_id>/frame`
   (fsg.frames binary layout, captured with the arm at home, out of view) and
   `fsg/<cell>/executor/<id>/sim/reset` (JSON {"families": [...], "seed": n, "split": "test"}:
-  clears the table and drops those objects; replies the spawned objects).
+  clears the table and drops those objects, families of the split or names of the executor's
+  objects file; replies the spawned objects).
 
 Threads: Zenoh callbacks only enqueue (or answer the state snapshot). The intake thread
 validates plans, journals them (at most once per job id, across restarts), publishes
@@ -501,19 +502,25 @@ class Worker:
 
 
 def reset_scene(adapter, families, seed: int = 0, split: str = "test") -> list[dict]:
-    """Simulation only: clear the table and drop one object of each family (seeded)."""
+    """Simulation only: clear the table and drop one object per name: the user object of that name
+    (`adapter.user_objects`, from `--objects-file`), else a seeded object of that family of the split."""
     import numpy as np
     from fsg.sim.objects import object_library
     world = getattr(adapter, "world", None)
     if world is None:
         raise AdapterError("this adapter has no simulated world")
     lib = object_library(split)
+    user = getattr(adapter, "user_objects", None) or {}
     rng = np.random.default_rng(seed)
     specs = []
     for fam in families:
+        if fam in user:
+            specs.append(user[fam])
+            continue
         pool = [s for s in lib if s.family == fam]
         if not pool:
-            raise ValueError(f"no object family {fam!r} in split {split!r}")
+            names = f" nor a user object ({', '.join(sorted(user))})" if user else ""
+            raise ValueError(f"no object family {fam!r} in split {split!r}{names}")
         specs.append(pool[int(rng.integers(len(pool)))])
     with adapter.lock:
         world.remove_all()

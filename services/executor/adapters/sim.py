@@ -97,14 +97,15 @@ class SimAdapter(RobotAdapter):
     world: an existing SimWorld (its objects and camera are used); seed / sensor: for a new one;
     arm: "ur5" or "floating"; camera_id: id of the served camera; accel: TCP acceleration (m/s^2);
     physics_substeps: solver substeps per 1/240 s physics step, set on the world at connect (2:
-    the thin nails and 1 mm cards need it; with 1 they pass into each other, docs/executor.md).
+    the thin nails and 1 mm cards need it; with 1 they pass into each other, docs/executor.md);
+    objects: user ObjectSpecs (fsg.sim.user_objects) the sim reset drops by name (`user_objects`).
     """
 
     name = "sim"
 
     def __init__(self, world=None, *, seed: int = 0, sensor: str = "fuzzy", arm: str = "ur5",
                  camera_id: str = "sim0", accel: float = 1.0, gripper_params=None,
-                 realtime: bool = False, physics_substeps: int = 2):
+                 realtime: bool = False, physics_substeps: int = 2, objects=()):
         super().__init__()
         if arm not in ("ur5", "floating"):
             raise ValueError(f"arm must be 'ur5' or 'floating', got {arm!r}")
@@ -117,6 +118,7 @@ class SimAdapter(RobotAdapter):
         from fsg.sim.scene import check_substeps
         self.physics_substeps = check_substeps(physics_substeps, "physics_substeps")
         self._gripper_params = gripper_params
+        self.user_objects = {s.family: s for s in objects}
         self.lock = threading.RLock()
         self._stop = threading.Event()
         self.arm = None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..ort_session import add_runtime_args
@@ -30,6 +31,9 @@ def register(sub) -> None:
                         "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-ideal-sensor, fsg-sigma-off)")
     g.add_argument("--trials", type=int, default=FULL["trials"], help="trials per object (paper: 5)")
     g.add_argument("--objects", nargs="*", default=None, help="shape ids or families (default: all 24)")
+    g.add_argument("--objects-file", default=None, metavar="FILE",
+                   help="run on the objects of this YAML / JSON file only (name, mesh, scale, material, "
+                        "mass_kg; fsg.sim.user_objects), --trials each, instead of the 24 test objects")
     g.add_argument("--ablations", action="store_true", help="also run the ablations")
     g.add_argument("--height-sigma", choices=["on", "off"], default="on",
                    help="off: plans leave out the height's sigma, so the primitive choice ignores the "
@@ -91,13 +95,25 @@ def _grasp(args) -> int:
     if args.ablations:
         methods += [m for m in grasp_bench.ABLATIONS if m not in methods]
     sigma = getattr(args, "height_sigma", "on") == "on"  # off: the uncertainty ablation
+    specs = None
+    if getattr(args, "objects_file", None):
+        from ..sim.user_objects import ObjectsFileError, load_objects_file
+
+        if getattr(args, "clutter", 0):
+            print("error: --objects-file runs isolated objects only, not --clutter", file=sys.stderr)
+            return 2
+        try:
+            specs = load_objects_file(args.objects_file)
+        except ObjectsFileError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     if getattr(args, "clutter", 0):
         from . import clutter
 
         clutter.run(methods, args.clutter, args.rounds, args.seed, args.max_failures, args.out,
                     args.json or str(Path(args.out) / "clutter_bench.json"), args.models, height_sigma=sigma)
         return 0
-    grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models,
+    grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models, specs=specs,
                     height_sigma=sigma)
     return 0
 

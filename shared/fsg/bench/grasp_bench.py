@@ -222,14 +222,14 @@ def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items:
 
 def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
-        max_trials: int | None = None, cell_factory=None, height_sigma: bool = True) -> dict:
+        max_trials: int | None = None, cell_factory=None, specs=None, height_sigma: bool = True) -> dict:
     """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials;
     height_sigma=False: no method passes the height's sigma to the executor."""
     from tqdm import tqdm
 
     from ..sim.objects import object_library
 
-    specs = object_library("test")
+    specs = object_library("test") if specs is None else list(specs)  # e.g. fsg.sim.user_objects
     trials = make_trials(specs, trials_per_object, seed, objects)
     if max_trials:
         trials = trials[:max_trials]

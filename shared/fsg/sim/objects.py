@@ -58,6 +58,13 @@ MATERIALS: dict[str, str] = {
 }
 
 
+# material name -> density of the solid material, kg/m^3 (user meshes without a mass, plates)
+MATERIAL_DENSITY: dict[str, float] = {
+    "glass": 2500, "clear_plastic": 1200, "steel": 7850, "chrome": 7850, "brass": 8500, "aluminium": 2700,
+    "plastic": 1100, "paper": 800, "wood": 600, "ceramic": 2300, "rubber": 1200, "cardboard": 700,
+}
+
+
 def optical_class(material: str) -> str:
     """Optical class ("transparent", "specular", "diffuse") of a material name (or a class name)."""
     if material in ("transparent", "specular", "diffuse"):
@@ -640,8 +647,7 @@ def _plate(split, seed, rng):
     else:
         lx, ly = rng.uniform(0.04, 0.08), rng.uniform(0.05, 0.12)
         parts, dims, vol = (Part("box", (lx / 2, ly / 2, t / 2)),), (lx, ly, t), lx * ly * t
-    density = {"wood": 600, "ceramic": 2300, "plastic": 1100, "cardboard": 700}[mat]
-    return _spec(split, "plate", seed, mat, parts, dims, _mass(vol, density), _vivid(rng), friction=0.7)
+    return _spec(split, "plate", seed, mat, parts, dims, _mass(vol, MATERIAL_DENSITY[mat]), _vivid(rng), friction=0.7)
 
 
 def _folded_card(split, seed, rng):
@@ -728,15 +734,30 @@ def _pybullet_data_path() -> str | None:
     return pybullet_data.getDataPath()
 
 
+def read_obj(path: str, faces: bool = False) -> tuple[np.ndarray, list[list[int]]]:
+    """Vertices (N, 3) of an OBJ file in its own units and, with faces=True, its faces (0-based
+    vertex indices per polygon, as written). ValueError names the line of a malformed entry."""
+    vs, fs = [], []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            try:
+                if line.startswith("v "):
+                    t = line.split()
+                    if len(t) < 4:
+                        raise ValueError("a vertex needs x y z")
+                    vs.append([float(x) for x in t[1:4]])
+                elif faces and line.startswith("f "):
+                    idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
+                    fs.append([i - 1 if i > 0 else len(vs) + i for i in idx])
+            except ValueError as exc:
+                raise ValueError(f"line {n}: {exc}") from None
+    return np.asarray(vs, dtype=float).reshape(-1, 3), fs
+
+
 @functools.lru_cache(maxsize=4096)
 def _obj_vertices(path: str) -> np.ndarray:
     """The vertices (N, 3) of an OBJ file, in its own units (read-only array)."""
-    vs = []
-    with open(path) as f:
-        for line in f:
-            if line.startswith("v "):
-                vs.append([float(t) for t in line.split()[1:4]])
-    v = np.asarray(vs, dtype=float).reshape(-1, 3)
+    v = read_obj(path)[0]
     v.setflags(write=False)
     return v
 
