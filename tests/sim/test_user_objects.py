@@ -114,18 +114,13 @@ def test_urdf_mesh_problems(tmp_path):
 def test_bad_files(tmp_path):
     with pytest.raises(ObjectsFileError, match="cannot read"):
         load_objects_file(tmp_path / "missing.yaml")
-    (tmp_path / "bad.yaml").write_text("- name: [unclosed\n")
-    with pytest.raises(ObjectsFileError, match="not valid YAML"):
-        load_objects_file(tmp_path / "bad.yaml")
-    (tmp_path / "bad.json").write_text('{"name": ')
-    with pytest.raises(ObjectsFileError, match="not valid JSON"):
-        load_objects_file(tmp_path / "bad.json")
-    (tmp_path / "map.json").write_text('{"name": "x"}')
-    with pytest.raises(ObjectsFileError, match="expected a list of objects, got dict"):
-        load_objects_file(tmp_path / "map.json")
-    (tmp_path / "empty.json").write_text("[]")
-    with pytest.raises(ObjectsFileError, match="no objects"):
-        load_objects_file(tmp_path / "empty.json")
+    for name, text, message in (("bad.yaml", "- name: [unclosed\n", "not valid YAML"),
+                                ("bad.json", '{"name": ', "not valid JSON"),
+                                ("map.json", '{"name": "x"}', "expected a list of objects, got dict"),
+                                ("empty.json", "[]", "no objects")):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(ObjectsFileError, match=message):
+            load_objects_file(tmp_path / name)
 
 
 def test_yaml_numbers_and_urdf_scale(tmp_path):
