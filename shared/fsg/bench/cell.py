@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
+
 from ..net import free_port, wait_http
 
 
@@ -75,3 +77,32 @@ class SimCell:
         self.grasp_client.close()
         self.service.close()
         self.world.close()
+
+
+def capture_known(world, rng: np.random.Generator, draw=None, sensor: str | None = None):
+    """One frame of `world` and the camera as the cell knows it; call under `SimCell.scene()`.
+
+    draw (fsg.sim.randomise.WorldDraw, or None for the layout): the frame renders the draw's true
+    camera, light, table and sensor, and the returned camera / plane are what a calibrated cell
+    would send: the drawn intrinsics with the recorded T_world_camera and table plane (the draw's
+    small calibration error, fsg.sim.randomise.recorded_extrinsic / recorded_plane). The world's
+    camera, light, table colour and sensor are restored afterwards. sensor "ideal": true depth
+    (same RGB) whatever the draw's sensor. Returns (SimFrame, PinholeCamera with T_world_camera in
+    metres, TablePlane in the camera frame)."""
+    from ..geometry import PinholeCamera
+    from ..sim.randomise import recorded_extrinsic, recorded_plane
+
+    if draw is None:
+        frame = world.capture(rng)
+        return frame, frame.camera, frame.table_plane
+    saved = world.sensor, world.table_rgb, world.table_kind
+    try:
+        world.apply_draw(draw)
+        if sensor == "ideal":
+            world.sensor = "ideal"
+        frame = world.capture(rng)
+    finally:
+        world.apply_draw(None)
+        world.sensor, world.table_rgb, world.table_kind = saved
+    known = PinholeCamera(frame.camera.intrinsics, recorded_extrinsic(frame.camera.T_world_camera, draw))
+    return frame, known, recorded_plane(frame.table_plane, draw)

@@ -38,6 +38,14 @@ def register(sub) -> None:
     g.add_argument("--height-sigma", choices=["on", "off"], default="on",
                    help="off: plans leave out the height's sigma, so the primitive choice ignores the "
                         "uncertainty (labels get ' (sigma off)'; the ablation fsg-sigma-off does it for FSG alone)")
+    g.add_argument("--sensor", choices=["fuzzy", "stereo", "mix"], default=None,
+                   help="the world's camera renders with this sensor model for every method but one on its own "
+                        "ideal sensor (fsg-ideal-sensor); default fuzzy, and in the random world mix (the draw's: "
+                        "40%% stereo); mix needs --world random")
+    g.add_argument("--world", choices=["fixed", "random"], default="fixed",
+                   help="random: per trial (per round in clutter mode) a camera, light, table and sensor drawn "
+                        "from its seed (fsg.sim.randomise), the same for every method; the service gets the drawn "
+                        "intrinsics and the recorded extrinsic (small calibration error). Default fixed: the layout")
     g.add_argument("--clutter", type=int, default=0, metavar="N",
                    help="clutter mode: drop N objects per round and clear the table (default 0: isolated objects)")
     g.add_argument("--rounds", type=int, default=10, help="clutter mode: rounds per method")
@@ -95,6 +103,12 @@ def _grasp(args) -> int:
     if args.ablations:
         methods += [m for m in grasp_bench.ABLATIONS if m not in methods]
     sigma = getattr(args, "height_sigma", "on") == "on"  # off: the uncertainty ablation
+    world, sensor = getattr(args, "world", "fixed"), getattr(args, "sensor", None)
+    try:
+        grasp_bench.bench_setup(world, sensor)
+    except ValueError as exc:
+        print(f"error: --world / --sensor: {exc}", file=sys.stderr)
+        return 2
     specs = None
     if getattr(args, "objects_file", None):
         from ..sim.user_objects import ObjectsFileError, load_objects_file
@@ -111,10 +125,11 @@ def _grasp(args) -> int:
         from . import clutter
 
         clutter.run(methods, args.clutter, args.rounds, args.seed, args.max_failures, args.out,
-                    args.json or str(Path(args.out) / "clutter_bench.json"), args.models, height_sigma=sigma)
+                    args.json or str(Path(args.out) / "clutter_bench.json"), args.models, height_sigma=sigma,
+                    sensor=sensor, world=world)
         return 0
     grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models, specs=specs,
-                    height_sigma=sigma)
+                    height_sigma=sigma, sensor=sensor, world=world)
     return 0
 
 

@@ -6,7 +6,8 @@ attempts were made: capture, POST /grasp (the method's model, top grasp), plan o
 on the UR5. An attempt succeeds when the executor reports success and the object it judged lies
 in the basket. Figures per method: clearance rate (objects in the basket / objects dropped, over
 all rounds), grasp success rate (successes / attempts), both by round too. Same seed, same rounds
-for every method.
+for every method. `sensor` / world "random" as in fsg.bench.grasp_bench: the draw of a round
+(seeded by the round) holds for all its attempts, as a cell's camera does not move between picks.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .grasp_bench import Method, MethodCells, plan_from_grasp
+from .cell import capture_known
+from .grasp_bench import Method, MethodCells, bench_setup, plan_from_grasp, setup_title, world_draw
 from .report import markdown_table, write_json
 
 
@@ -30,15 +32,17 @@ def make_rounds(n_specs: int, objects: int, rounds: int, seed: int) -> list[tupl
     return out
 
 
-def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, timeout_s: float = 120.0) -> dict:
-    """One round on a `SimCell`: drop `specs`, pick until clear / K failures in a row / 2N + K attempts."""
+def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, timeout_s: float = 120.0,
+                draw=None) -> dict:
+    """One round on a `SimCell`: drop `specs`, pick until clear / K failures in a row / 2N + K attempts;
+    draw: the round's random world (fsg.bench.grasp_bench.world_draw), else the layout's camera."""
     world = cell.world
     with cell.scene():
         world.remove_all()
         bodies = world.spawn(list(specs), np.random.default_rng(list(drop_seed)))
     n = len(bodies)
     attempts, picked, fails_in_row, log = 0, 0, 0, []
-    stop = ""
+    stop, seen_sensor = "", None
     while True:
         with cell.scene():
             left = world.objects_on_table()
@@ -52,10 +56,11 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
             stop = "attempt limit"
             break
         with cell.scene():
-            frame = world.capture(np.random.default_rng([*drop_seed, attempts]))
+            frame, camera, plane = capture_known(world, np.random.default_rng([*drop_seed, attempts]), draw,
+                                                 method.sensor)
         attempts += 1
-        answer = cell.grasp_client.grasp(frame.rgb, frame.depth, frame.camera, frame.table_plane,
-                                         model=method.model, top_k=1)
+        seen_sensor = frame.sensor
+        answer = cell.grasp_client.grasp(frame.rgb, frame.depth, camera, plane, model=method.model, top_k=1)
         ok, reason, obj = False, "no grasp", None
         if answer["grasps"]:
             plan = plan_from_grasp(answer["grasps"][0], method, cell.cell, answer.get("request_id"))
@@ -73,40 +78,49 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
     with cell.scene():
         in_basket = sum(world.is_in_basket(b) for b in bodies)
     return {"objects": n, "attempts": attempts, "picked": picked, "in_basket": int(in_basket), "stop": stop,
+            "sensor": seen_sensor, "draw": None if draw is None else draw.to_dict(),
             "log": log}
 
 
 def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, max_failures: int = 3,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
-        cell_factory=None, height_sigma: bool = True) -> dict:
+        cell_factory=None, height_sigma: bool = True, sensor: str | None = None, world: str = "fixed") -> dict:
     """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON
-    (height_sigma=False: no method passes the height's sigma to the executor)."""
+    (height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
+    harder worlds, fsg.bench.grasp_bench.bench_setup)."""
     from tqdm import tqdm
 
     from ..sim.objects import object_library
 
+    world, sensor_used = bench_setup(world, sensor)
     specs = object_library("test")
     plan = make_rounds(len(specs), objects, rounds, seed)
+    draws = [world_draw(drop_seed, sensor_used) if world == "random" else None for _, drop_seed in plan]
     results: dict[str, dict] = {}
-    with MethodCells(cell_factory, seed, models_dir, height_sigma) as cells:
+    method_sensors: dict[str, str] = {}
+    with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used) as cells:
         for key in methods:
             m, cell = cells.get(key)
+            method_sensors[m.label] = m.sensor
             recs = []
-            bar = tqdm(plan, desc=f"bench clutter {key}", unit="round")
-            for idx, drop_seed in bar:
-                recs.append(clear_table(cell, [specs[i] for i in idx], drop_seed, m, max_failures))
+            bar = tqdm(list(zip(plan, draws)), desc=f"bench clutter {key}", unit="round")
+            for (idx, drop_seed), draw in bar:
+                recs.append(clear_table(cell, [specs[i] for i in idx], drop_seed, m, max_failures, draw=draw))
                 recs[-1]["shape_ids"] = [specs[i].shape_id for i in idx]
                 done = sum(r["in_basket"] for r in recs)
                 bar.set_postfix(cleared=f"{done}/{objects * len(recs)}")
             results[m.label] = summarise_rounds(recs)
-    md = f"## Clutter clearing ({objects} objects per round, {rounds} rounds)\n\n" + table_clutter(results) + "\n"
+    setup = setup_title(world, sensor_used)
+    md = f"## Clutter clearing ({objects} objects per round, {rounds} rounds, {setup})\n\n" \
+        + table_clutter(results) + "\n"
     print(md, flush=True)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "clutter_bench.md").write_text(md)
-    plot(results, out / "clutter_bench.png", objects)
+    plot(results, out / "clutter_bench.png", objects, setup)
     first = next(iter(results.values()))
     data = {"seed": seed, "objects_per_round": objects, "rounds": rounds, "max_failures": max_failures,
+            "world": world, "sensor": sensor_used, "method_sensors": method_sensors,
             "clearance_rate": first["clearance_rate"], "success_rate": first["success_rate"], "methods": results}
     write_json(json_path or out / "clutter_bench.json", data)
     return data
@@ -129,7 +143,7 @@ def table_clutter(results: dict[str, dict]) -> str:
                            "Grasp success (%)"], rows)
 
 
-def plot(results: dict[str, dict], path: Path, objects: int) -> None:
+def plot(results: dict[str, dict], path: Path, objects: int, setup: str = "fixed world, fuzzy sensor") -> None:
     """Clearance and grasp success per method (bars), with each round's clearance as dots."""
     import matplotlib
 
@@ -147,7 +161,7 @@ def plot(results: dict[str, dict], path: Path, objects: int) -> None:
     ax.set_xticks(x, names, fontsize=8)
     ax.set_ylabel("%")
     ax.set_ylim(0, 118)
-    ax.set_title(f"Clearing {objects} objects per round (simulation)")
+    ax.set_title(f"Clearing {objects} objects per round (simulation, {setup})")
     ax.legend(fontsize=8, loc="upper center", ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -8,6 +8,13 @@ primitives; the GG-CNN2 baselines read z from the measured depth (`use_primitive
 the paper. Same seed, same trial scenes for every method. The plan carries the answer's
 height.sigma_m (the uncertainty-aware primitive choice) unless the method ignores it
 (`fsg-sigma-off`, or `--height-sigma off` for every method).
+
+Harder worlds, same protocol and seeded trials for every method: `sensor` ("fuzzy", "stereo")
+makes the world's camera render with that sensor model for every method except one whose own
+sensor is "ideal" (fsg-ideal-sensor); world "random" draws per trial a camera, light, table and
+sensor (`fsg.sim.randomise.draw_world`, sensor "mix" unless given) from the trial's seed, renders
+it, and sends the service the drawn intrinsics with the recorded (slightly wrong) extrinsic and
+table plane, as a calibrated cell would; each record carries its draw.
 """
 
 from __future__ import annotations
@@ -19,8 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from ..schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
+from .cell import capture_known
 from .report import markdown_table, write_json
 from .trials import CATEGORY_ORDER, Trial, make_trials, summarise
+
+WORLDS = ("fixed", "random")
+BENCH_SENSORS = ("fuzzy", "stereo", "mix")  # mix: the random world's draw picks fuzzy or stereo
 
 
 @dataclass(frozen=True)
@@ -57,20 +68,59 @@ def without_sigma(m: Method) -> Method:
     return replace(m, height_sigma=False, label=f"{m.label} (sigma off)")
 
 
+def on_sensor(m: Method, sensor: str | None) -> Method:
+    """`m` with the world's camera on `sensor` (BENCH_SENSORS), unless `m` keeps its own "ideal"
+    sensor; None: `m` unchanged."""
+    if sensor is None or m.sensor == "ideal":
+        return m
+    if sensor not in BENCH_SENSORS:
+        raise ValueError(f"sensor must be one of {BENCH_SENSORS}, got {sensor!r}")
+    return replace(m, sensor=sensor)
+
+
+def bench_setup(world: str = "fixed", sensor: str | None = None) -> tuple[str, str]:
+    """(world, sensor) of a run as reported: the sensor defaults to "fuzzy" in the fixed world and to
+    "mix" (the draw's) in the random one; "mix" needs the random world."""
+    if world not in WORLDS:
+        raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+    sensor = sensor or ("mix" if world == "random" else "fuzzy")
+    if sensor not in BENCH_SENSORS:
+        raise ValueError(f"sensor must be one of {BENCH_SENSORS}, got {sensor!r}")
+    if sensor == "mix" and world != "random":
+        raise ValueError("sensor 'mix' (drawn per trial) needs world 'random'")
+    return world, sensor
+
+
+def setup_title(world: str, sensor: str) -> str:
+    """The run's world and sensor as the tables' and plots' titles show them."""
+    return f"{world} world, {sensor} sensor"
+
+
+def world_draw(seed: tuple[int, ...], sensor: str):
+    """The random world of one trial / round, from its seed alone (the same for every method)."""
+    from ..sim.randomise import draw_world
+
+    return draw_world(np.random.default_rng([*seed, 13]), sensor)
+
+
 class MethodCells:
     """The cells of one benchmark run: a method (key of METHODS / ABLATIONS) gets the cell of its
     sensor model, made on first use by `factory(sensor)` and shared with the other methods on that
-    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg.bench.cell).
-    height_sigma=False: every method ignores the height's sigma (`without_sigma`)."""
+    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg.bench.cell; "mix" builds a
+    fuzzy one, the draw sets the sensor per trial). height_sigma=False: every method ignores the
+    height's sigma (`without_sigma`); sensor: every method's world sensor (`on_sensor`)."""
 
-    def __init__(self, factory=None, seed: int = 0, models_dir: str = "models", height_sigma: bool = True):
+    def __init__(self, factory=None, seed: int = 0, models_dir: str = "models", height_sigma: bool = True,
+                 sensor: str | None = None):
         if factory is None:
+            from ..sim.scene import SENSORS
             from .cell import SimCell
 
             def factory(sensor):
-                return SimCell(sensor=sensor, seed=seed, models_dir=models_dir)
+                return SimCell(sensor=sensor if sensor in SENSORS else "fuzzy", seed=seed, models_dir=models_dir)
         self.factory = factory
         self.height_sigma = height_sigma
+        self.sensor = sensor
         self.cells: dict[str, object] = {}
 
     def get(self, key: str) -> tuple[Method, object]:
@@ -78,6 +128,7 @@ class MethodCells:
         if key not in catalogue:
             raise ValueError(f"unknown method {key!r}; choose from {sorted(catalogue)}")
         m = catalogue[key] if self.height_sigma else without_sigma(catalogue[key])
+        m = on_sensor(m, self.sensor)
         if m.sensor not in self.cells:
             self.cells[m.sensor] = self.factory(m.sensor)
         return m, self.cells[m.sensor]
@@ -114,19 +165,23 @@ def grasp_on_object(frame, top: dict, body_id: int) -> bool:
     return bool((m == body_id).any())
 
 
-def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0) -> dict:
-    """One trial on a `SimCell` (fsg.bench.cell): drop, capture, POST /grasp, plan, execute."""
+def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0, draw=None) -> dict:
+    """One trial on a `SimCell` (fsg.bench.cell): drop, capture, POST /grasp, plan, execute.
+    draw: the trial's random world (`world_draw`), else the layout's camera."""
     world = cell.world
     with cell.scene():
         world.remove_all()
         (body,) = world.spawn([spec], trial.rng())
-        frame = world.capture(np.random.default_rng([*trial.seed, 7]))
+        frame, camera, plane = capture_known(world, np.random.default_rng([*trial.seed, 7]), draw, method.sensor)
     rec = {"trial": trial.index, "object": spec.shape_id, "family": spec.family,
-           "categories": sorted(spec.categories), "method": method.label}
+           "categories": sorted(spec.categories), "method": method.label, "sensor": frame.sensor,
+           "world": "fixed" if draw is None else "random"}
+    if draw is not None:
+        rec["draw"] = draw.to_dict()
     t0 = time.perf_counter()
-    answer = cell.grasp_client.grasp(frame.rgb, frame.depth, frame.camera, frame.table_plane,
-                                     model=method.model, top_k=1)
+    answer = cell.grasp_client.grasp(frame.rgb, frame.depth, camera, plane, model=method.model, top_k=1)
     rec["inference_ms"] = answer["timings_ms"]["inference"]
+    rec["model_sha256"] = answer["model"]["sha256"]
     rec["service_ms"] = (time.perf_counter() - t0) * 1000
     if not answer["grasps"]:
         return {**rec, "success": False, "reason": "no grasp"}
@@ -167,7 +222,7 @@ def table_categories(results: dict[str, dict]) -> str:
     return markdown_table(["Method", *CATEGORY_ORDER], rows)
 
 
-def plot(results: dict[str, dict], path: Path) -> None:
+def plot(results: dict[str, dict], path: Path, setup: str = "fixed world, fuzzy sensor") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -183,7 +238,7 @@ def plot(results: dict[str, dict], path: Path) -> None:
     ax.set_ylabel("success %")
     ax.set_ylim(0, 118)  # headroom for the legend above the 100% bars
     ax.legend(fontsize=8, loc="upper center", ncol=3)
-    ax.set_title("Closed-loop grasp success in simulation")
+    ax.set_title(f"Closed-loop grasp success in simulation ({setup})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -222,45 +277,73 @@ def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items:
 
 def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
-        max_trials: int | None = None, cell_factory=None, specs=None, height_sigma: bool = True) -> dict:
+        max_trials: int | None = None, cell_factory=None, specs=None, height_sigma: bool = True,
+        sensor: str | None = None, world: str = "fixed") -> dict:
     """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials;
-    height_sigma=False: no method passes the height's sigma to the executor."""
+    height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
+    harder worlds of the module docstring (`bench_setup`)."""
     from tqdm import tqdm
 
     from ..sim.objects import object_library
 
+    world, sensor_used = bench_setup(world, sensor)
     specs = object_library("test") if specs is None else list(specs)  # e.g. fsg.sim.user_objects
     trials = make_trials(specs, trials_per_object, seed, objects)
     if max_trials:
         trials = trials[:max_trials]
+    draws = {t.index: world_draw(t.seed, sensor_used) for t in trials} if world == "random" else {}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results, failures, records_all = {}, [], {}
-    with MethodCells(cell_factory, seed, models_dir, height_sigma) as cells:
+    results, failures, records_all, method_sensors = {}, [], {}, {}
+    with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used) as cells:
         for key in methods:
             m, cell = cells.get(key)
+            method_sensors[m.label] = m.sensor
             recs = []
             bar = tqdm(trials, desc=f"bench grasp {key}", unit="trial")
             for t in bar:
-                r = run_trial(cell, t, specs[t.object_index], m)
+                r = run_trial(cell, t, specs[t.object_index], m, draw=draws.get(t.index))
                 recs.append(r)
                 ok = sum(x["success"] for x in recs)
                 bar.set_postfix(success=f"{ok}/{len(recs)}")
             failures += [r for r in recs if not r["success"]]
             results[m.label] = summarise(recs)
             records_all[m.label] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in recs]
-    md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \
-        + table_categories(results) + "\n\n## Failure reasons\n\n" + table_reasons(results) + "\n"
+    setup = setup_title(world, sensor_used)
+    models = models_used(records_all)
+    md = table_one_markdown(results, world, sensor_used, method_sensors, models)
     print(md, flush=True)
     (out / "grasp_bench.md").write_text(md)
-    plot(results, out / "grasp_bench.png")
+    plot(results, out / "grasp_bench.png", setup)
     contact_sheet(failures, out / "grasp_failures.png")
     first = next(iter(results.values()))
     data = {"seed": seed, "trials_per_object": trials_per_object, "objects": len({t.shape_id for t in trials}),
+            "world": world, "sensor": sensor_used, "method_sensors": method_sensors, "models": models,
             "success_rate": first["success_rate"], "trials": first["trials"], "by_category": first["by_category"],
             "methods": results, "records": records_all}
     write_json(json_path or out / "grasp_bench.json", data)
     return data
+
+
+def models_used(records: dict[str, list[dict]]) -> dict[str, list[str]]:
+    """Method label -> the sha256 of the ONNX model(s) the service answered with."""
+    return {m: sorted({r["model_sha256"] for r in rs if r.get("model_sha256")}) for m, rs in records.items()}
+
+
+def table_one_markdown(results: dict[str, dict], world: str, sensor: str, method_sensors: dict[str, str] | None = None,
+                       models: dict[str, list[str]] | None = None) -> str:
+    """Table I, success by category and failure reasons, titled with the run's world and sensor; a
+    method whose sensor differs from the run's (e.g. ideal) and the models' sha256 are listed."""
+    setup = setup_title(world, sensor)
+    md = f"## Table I (simulation, {setup})\n\n" + table_one(results) + "\n"
+    own = {m: s for m, s in (method_sensors or {}).items() if s != sensor}
+    if own:
+        md += "\nOwn sensor: " + "; ".join(f"{m}: {s}" for m, s in own.items()) + "\n"
+    if models:
+        md += "\nModels (sha256): " + "; ".join(f"{m}: {', '.join(h[:12] for h in hs) or '-'}"
+                                                 for m, hs in models.items()) + "\n"
+    return md + f"\n## Success by category (%, {setup})\n\n" + table_categories(results) \
+        + "\n\n## Failure reasons\n\n" + table_reasons(results) + "\n"
 
 
 def merge(json_paths: list[str], out_dir: str) -> dict:
@@ -269,17 +352,20 @@ def merge(json_paths: list[str], out_dir: str) -> dict:
     import json
 
     runs = [json.loads(Path(p).read_text()) for p in json_paths]
-    keys = {(r["seed"], r["trials_per_object"], r["objects"]) for r in runs}
+    keys = {(r["seed"], r["trials_per_object"], r["objects"], r.get("world", "fixed"), r.get("sensor", "fuzzy"))
+            for r in runs}  # runs before the harder worlds: fixed world, fuzzy sensor
     if len(keys) != 1:
-        raise ValueError(f"runs differ in (seed, trials per object, objects): {sorted(keys)}")
+        raise ValueError(f"runs differ in (seed, trials per object, objects, world, sensor): {sorted(keys)}")
+    ((*_, world, sensor),) = keys
     results = {m: (summarise(r["records"][m]) if m in r.get("records", {}) else s)
                for r in runs for m, s in r["methods"].items()}
+    method_sensors = {m: s for r in runs for m, s in r.get("method_sensors", {}).items()}
+    models = {m: h for r in runs for m, h in r.get("models", {}).items()}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    md = "## Table I (simulation)\n\n" + table_one(results) + "\n\n## Success by category (%)\n\n" \
-        + table_categories(results) + "\n\n## Failure reasons\n\n" + table_reasons(results) + "\n"
+    md = table_one_markdown(results, world, sensor, method_sensors, models)
     (out / "grasp_bench.md").write_text(md)
-    plot(results, out / "grasp_bench.png")
+    plot(results, out / "grasp_bench.png", setup_title(world, sensor))
     print(md, flush=True)
     return results
 
