@@ -47,6 +47,6 @@ for name in fsg ggcnn2-rgbd ggcnn2-depth; do
 done
 $PY -m fsg.train.report models > docs/model-results.md
 # the out-of-distribution suite (fsg.train.ood), generated under data/ood when missing
-$PY -m fsg.cli eval --suite ood --scenes "${OOD_SCENES:-60}" --workers 2 --json docs/bench/ood.json \
+$PY -m fsg.cli eval --suite ood --scenes "${OOD_SCENES:-100}" --workers 2 --json docs/bench/ood.json --write-cards \
     --model models/fsg.onnx models/ggcnn2-rgbd.onnx models/ggcnn2-depth.onnx > docs/bench/ood.md
 echo "models written to models/; results table in docs/model-results.md"

@@ -63,3 +63,36 @@ def test_evaluate_model_runs_onnx_on_toy_scenes(tmp_path):
     assert m["inference_ms"] > 0
     # no height head: height error comes from the measured depth (finite on a flat table)
     assert m["height_mae_mm"] is not None
+
+
+def test_ood_suite_command_generates_scores_and_writes_cards(tmp_path):
+    """`fsg eval --suite` on two suites of 3 scenes: generated once, scored for two models in one
+    run, a table row per model and suite, the figures in JSON and in each card."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    models = tmp_path / "models"
+    models.mkdir()
+    for name in ("fsg", "ggcnn2-depth"):
+        for ext in (".onnx", ".json"):
+            shutil.copy(repo / "models" / f"{name}{ext}", models / f"{name}{ext}")
+    cmd = [sys.executable, "-m", "fsg.cli", "eval", "--suite", "parametric,camera_0.6m", "--scenes", "3",
+           "--suite-dir", str(tmp_path / "ood"), "--json", str(tmp_path / "ood.json"), "--write-cards",
+           "--threads", "1", "--model", str(models / "fsg.onnx"), str(models / "ggcnn2-depth.onnx")]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [ln for ln in r.stdout.splitlines() if ln.startswith("| fsg") or ln.startswith("| ggcnn2-depth")]
+    assert len(rows) == 4 and any("camera_0.6m" in ln for ln in rows)
+    res = json.loads((tmp_path / "ood.json").read_text())
+    assert set(res) == {"fsg", "ggcnn2-depth"} and set(res["fsg"]) == {"parametric", "camera_0.6m"}
+    assert res["fsg"]["camera_0.6m"]["scenes"] >= 1
+    man = json.loads((tmp_path / "ood" / "camera_0.6m-3" / "manifest.json").read_text())
+    assert man["overrides"] == {"height_m": 0.6} and man["complete"]
+    card = json.loads((models / "fsg.json").read_text())
+    assert card["metrics_ood"]["camera_0.6m"] == res["fsg"]["camera_0.6m"]
+    bad = subprocess.run(cmd[:5] + ["nope"] + cmd[6:], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "unknown suite" in bad.stderr

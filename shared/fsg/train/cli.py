@@ -78,6 +78,11 @@ def _eval(args) -> int:
         print(format_suites(res))
         if args.json:
             write_json(res, args.json)
+        if args.write_cards:
+            from .ood import write_cards
+
+            for c in write_cards(res, args.model, args.scenes):
+                print(f"wrote metrics_ood into {c}")
         return 0
     if args.data is None:
         print("error: --data DIR (a dataset) or --suite ood is required", file=sys.stderr)
@@ -152,6 +157,7 @@ def register(subparsers) -> None:
     p.add_argument("--suite-dir", default="data/ood", help="where the suites' datasets live")
     p.add_argument("--scenes", type=int, default=100, help="scenes per suite")
     p.add_argument("--workers", type=int, default=1, help="generator processes for missing suites")
+    p.add_argument("--write-cards", action="store_true", help="--suite: store the figures in each model's card")
     p.add_argument("--json", default=None, help="write the metrics here")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     add_runtime_args(p, "cpu", "fp32")  # default: the reference the cards' metrics were measured on

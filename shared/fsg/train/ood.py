@@ -108,3 +108,22 @@ def format_suites(results: dict) -> str:
 def write_json(results: dict, path: str | Path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(results, indent=1) + "\n")
+
+
+def write_cards(results: dict, model_paths: list[str | Path], scenes: int) -> list[Path]:
+    """Store each model's suite metrics in its card (models/<name>.json, key "metrics_ood")."""
+    from .evaluate import load_card
+
+    written = []
+    for p in model_paths:
+        card_path = Path(p).with_suffix(".json")
+        if not card_path.exists():
+            continue
+        card = load_card(p)
+        per = results.get(card.get("name", Path(p).stem))
+        if per is None:
+            continue
+        card["metrics_ood"] = {"scenes_per_suite": scenes, "suites": {k: OOD_SUITES[k] for k in per}, **per}
+        card_path.write_text(json.dumps(card, indent=1) + "\n")
+        written.append(card_path)
+    return written
