@@ -187,3 +187,115 @@ def test_grasp_bench_cli_rejects_a_bad_objects_file_before_starting(tmp_path, ca
     assert "objects[0] 'cup': name: 'cup' is a built-in object family" in err
     assert main(["bench", "grasp", "--objects-file", str(_user_objects_file()), "--clutter", "3"]) == 2
     assert not list(tmp_path.glob("grasp_bench*"))
+
+
+def test_grasp_bench_on_the_stereo_sensor(random_models, tmp_path):
+    """`--sensor stereo`: one stereo cell renders for every method; a result per method, sensor recorded;
+    the report names world and sensor and refuses to merge a run of another sensor."""
+    made = []
+
+    def factory(sensor):
+        made.append(sensor)
+        return SimCell(sensor=sensor, seed=0, models_dir=str(random_models))
+
+    data = grasp_bench.run(["fsg", "ggcnn2-rgbd"], trials_per_object=1, seed=4, objects=["box"],
+                           out_dir=str(tmp_path), json_path=str(tmp_path / "s.json"), cell_factory=factory,
+                           sensor="stereo")
+    assert made == ["stereo"] and (data["world"], data["sensor"]) == ("fixed", "stereo")
+    assert set(data["methods"]) == {"FSG", "RGBD-based GG-CNN2"} == set(data["method_sensors"])
+    for recs in data["records"].values():
+        (r,) = recs
+        assert r["sensor"] == "stereo" and r["world"] == "fixed" and "draw" not in r
+        assert r["inference_ms"] > 0 and ("final_state" in r or r["reason"]) and len(r["model_sha256"]) == 64
+    assert "## Table I (simulation, fixed world, stereo sensor)" in (tmp_path / "grasp_bench.md").read_text()
+    other = json.loads((tmp_path / "s.json").read_text())
+    other["sensor"] = "fuzzy"
+    (tmp_path / "f.json").write_text(json.dumps(other))
+    with pytest.raises(ValueError, match="world, sensor"):
+        grasp_bench.merge([str(tmp_path / "s.json"), str(tmp_path / "f.json")], str(tmp_path / "m"))
+    grasp_bench.merge([str(tmp_path / "s.json")], str(tmp_path / "m"))
+    assert "fixed world, stereo sensor" in (tmp_path / "m" / "grasp_bench.md").read_text()
+
+
+def test_only_an_ideal_sensor_method_keeps_its_sensor():
+    from fsg.bench.grasp_bench import ABLATIONS, METHODS, on_sensor
+
+    assert on_sensor(METHODS["fsg"], "stereo").sensor == "stereo"
+    assert on_sensor(ABLATIONS["fsg-ideal-sensor"], "stereo") == ABLATIONS["fsg-ideal-sensor"]
+    assert on_sensor(METHODS["ggcnn2-depth"], None) == METHODS["ggcnn2-depth"]
+    with pytest.raises(ValueError, match="sensor must be one of"):
+        on_sensor(METHODS["fsg"], "lidar")
+
+
+def test_grasp_bench_random_world_same_draw_for_every_method(cell, tmp_path):
+    """`--world random`: each trial's draw comes from its seed, is recorded, and is the same for every
+    method; the world is back at the layout afterwards."""
+    from fsg.bench.trials import make_trials
+    from fsg.sim.objects import object_library
+    from fsg.sim.scene import default_camera
+
+    data = grasp_bench.run(["fsg", "ggcnn2-depth"], trials_per_object=1, seed=2, objects=["box"],
+                           out_dir=str(tmp_path), json_path=str(tmp_path / "r.json"),
+                           cell_factory=lambda sensor: _Borrowed(cell), world="random")
+    (t,) = make_trials(object_library("test"), 1, 2, ["box"])
+    (a,), (b,) = data["records"]["FSG"], data["records"]["Depth-based GG-CNN2"]
+    assert a["draw"] == b["draw"] == grasp_bench.world_draw(t.seed, "mix").to_dict()
+    assert a["sensor"] == b["sensor"] == a["draw"]["sensor"] and a["world"] == "random"
+    assert (data["world"], data["sensor"]) == ("random", "mix")
+    from fsg.sim.randomise import WorldDraw
+
+    stored = json.loads((tmp_path / "r.json").read_text())["records"]["FSG"][0]["draw"]
+    assert WorldDraw.from_dict(stored) == grasp_bench.world_draw(t.seed, "mix")  # the JSON rebuilds the world
+    with cell.scene() as w:
+        assert w.camera.T_world_camera == pytest.approx(default_camera().T_world_camera) and w.sensor == "fuzzy"
+
+
+def test_random_world_frame_renders_the_true_camera_and_sends_the_recorded_one(cell):
+    """The frame comes from the drawn (true) camera; the service gets the drawn intrinsics with the
+    recorded extrinsic and table plane (the draw's calibration error); an ideal-sensor method gets true
+    depth in the same world; the layout is restored."""
+    import numpy as np
+    from fsg.bench.cell import capture_known
+    from fsg.sim.randomise import camera_pose, recorded_extrinsic, recorded_plane
+
+    draw = grasp_bench.world_draw((0, 1, 2), "stereo")
+    T_true = camera_pose(draw.height_m, draw.tilt_deg, draw.tilt_azimuth_deg, draw.roll_deg, draw.aim_xy_m)
+    with cell.scene() as w:
+        T0, before = w.camera.T_world_camera.copy(), (w.camera.intrinsics, w.sensor, tuple(w.table_rgb), dict(w.light))
+        frame, cam, plane = capture_known(w, np.random.default_rng(0), draw)
+        ideal, _, _ = capture_known(w, np.random.default_rng(0), draw, sensor="ideal")
+        assert (w.camera.intrinsics, w.sensor, tuple(w.table_rgb), dict(w.light)) == before
+        assert np.array_equal(w.camera.T_world_camera, T0)
+    assert frame.sensor == "stereo" and frame.camera.T_world_camera == pytest.approx(T_true)
+    k = draw.camera_intrinsics
+    assert cam.intrinsics == k and frame.rgb.shape == (k.height, k.width, 3)
+    assert cam.T_world_camera == pytest.approx(recorded_extrinsic(T_true, draw))
+    assert np.abs(cam.T_world_camera - T_true).max() > 1e-4  # the calibration error is there
+    assert plane.coefficients == pytest.approx(recorded_plane(frame.table_plane, draw).coefficients)
+    assert ideal.sensor == "ideal" and np.array_equal(ideal.depth, ideal.depth_ideal)
+
+
+def test_clutter_round_in_the_random_world_keeps_its_draw(cell, tmp_path):
+    from fsg.bench import clutter
+
+    data = clutter.run(["fsg"], objects=2, rounds=1, seed=3, max_failures=1, out_dir=str(tmp_path),
+                       json_path=str(tmp_path / "c.json"), cell_factory=lambda sensor: _Borrowed(cell),
+                       world="random", sensor="fuzzy")
+    (rnd,) = data["methods"]["FSG"]["by_round"]
+    (_, drop_seed), = clutter.make_rounds(24, 2, 1, 3)
+    assert rnd["draw"] == grasp_bench.world_draw(drop_seed, "fuzzy").to_dict() and rnd["sensor"] == "fuzzy"
+    assert (data["world"], data["sensor"]) == ("random", "fuzzy")
+    assert "random world, fuzzy sensor" in (tmp_path / "clutter_bench.md").read_text()
+
+
+def test_grasp_bench_cli_rejects_an_unknown_world_or_sensor(tmp_path, capsys):
+    from fsg.cli import main
+
+    for args, msg in ((["--world", "moon"], "argument --world: invalid choice: 'moon' (choose from 'fixed', 'random')"),
+                      (["--sensor", "lidar"], "argument --sensor: invalid choice: 'lidar'")):
+        with pytest.raises(SystemExit) as exc:
+            main(["bench", "grasp", *args, "--out", str(tmp_path)])
+        assert exc.value.code == 2 and msg in capsys.readouterr().err
+    assert main(["bench", "grasp", "--sensor", "mix", "--out", str(tmp_path)]) == 2
+    assert "--world / --sensor: sensor 'mix' (drawn per trial) needs world 'random'" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
