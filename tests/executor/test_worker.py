@@ -205,9 +205,9 @@ def test_liveliness_disappears_when_the_worker_stops(tmp_path):
         c.world.close()
 
 
-def test_plan_sigma_drives_the_uncertain_primitive_choice(cell):
+def test_plan_sigma_straddling_h_c_grasps_from_the_table(cell):
     """A plan's heights.sigma_m reaches select_primitive: a 13 mm cap whose range straddles h_c is
-    grasped by primitive 2 from the table while lifting; a bottle of uncertain height closes 2 sigma deeper."""
+    grasped by primitive 2 from the table while lifting."""
     from fsg.primitives import select_primitive
     from fsg.schemas import PlanHeights
 
@@ -222,6 +222,11 @@ def test_plan_sigma_drives_the_uncertain_primitive_choice(cell):
     assert ev[3].primitive.id == 2 and ev[3].detail["close_while_lifting"] is True
     assert ev[3].primitive.close_height_m == pytest.approx(cell.config.hand.z1)
     assert "straddles h_c" in ev[3].primitive.reason
+
+
+def test_plan_sigma_closes_a_bottle_of_uncertain_height_deeper(cell):
+    """A bottle without a depth reading and sigma 10 mm closes 2 sigma deeper than without sigma."""
+    from fsg.schemas import PlanHeights
 
     tall = family_spec("bottle")
     body = place(cell.world, tall, x=0.05, y=0.0)

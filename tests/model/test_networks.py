@@ -5,7 +5,16 @@ import math
 import numpy as np
 import pytest
 import torch
-from fsg.model import LOGVAR_MAX, LOGVAR_MIN, MODEL_NAMES, DOConv2d, architecture_summary, build_model, fold_doconv, has_doconv
+from fsg.model import (
+    LOGVAR_MAX,
+    LOGVAR_MIN,
+    MODEL_NAMES,
+    DOConv2d,
+    architecture_summary,
+    build_model,
+    fold_doconv,
+    has_doconv,
+)
 from fsg.model.export import check_parity, export_onnx, export_random_model, onnx_session, parity
 
 

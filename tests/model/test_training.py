@@ -145,6 +145,17 @@ def test_time_cap_early_stopping_and_resume_checks(tmp_path):
         train(toy_samples(5, seed=5), TrainConfig(epochs=3, **toy), tmp_path / "cap", progress=False, resume=True)
     with pytest.raises(FileNotFoundError, match="last.pt"):
         train(samples, TrainConfig(**toy), tmp_path / "none", progress=False, resume=True)
+    # a cosine schedule spans the epochs: cut by the time cap, resumed with the same epochs, it equals
+    # the uninterrupted run; other epochs are refused
+    cos = {**toy, "lr_schedule": "cosine"}
+    whole = train(samples, TrainConfig(epochs=3, **cos), tmp_path / "cos", progress=False)
+    train(samples, TrainConfig(epochs=3, max_minutes=0.0, **cos), tmp_path / "cos-cut", progress=False)
+    with pytest.raises(ValueError, match="cut such a run with --max-minutes"):
+        train(samples, TrainConfig(epochs=4, **cos), tmp_path / "cos-cut", progress=False, resume=True)
+    rest = train(samples, TrainConfig(epochs=3, **cos), tmp_path / "cos-cut", progress=False, resume=True)
+    assert [h["val"] for h in rest["history"]] == [h["val"] for h in whole["history"]]
+    a, b = _weights(tmp_path / "cos" / "last.pt"), _weights(tmp_path / "cos-cut" / "last.pt")
+    assert all(torch.equal(a[k], b[k]) for k in a)
     # lr 0: the validation loss never improves after epoch 1, patience 1 stops after epoch 2
     early = train(samples, TrainConfig(epochs=5, lr=0.0, **{**toy, "patience": 1}), tmp_path / "es", progress=False)
     assert early["stop_reason"] == "early_stopping" and early["epochs"] == 2 and early["best_epoch"] == 1

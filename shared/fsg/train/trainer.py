@@ -240,9 +240,13 @@ def load_resume_state(path: Path, cfg: TrainConfig, fingerprint: str) -> dict:
     st = ck.get("train_state")
     if st is None:
         raise ValueError(f"--resume: {path} holds no training state (written before resumable training)")
-    old, new = ck["config"], asdict(cfg)
-    diff = [f"{k}: checkpoint {old.get(k)!r}, given {v!r}" for k, v in new.items()
-            if k not in RESUMABLE_CHANGES and old.get(k) != v]
+    new, defaults = asdict(cfg), asdict(TrainConfig())
+    old = {**defaults, **ck["config"]}  # a field added since the checkpoint has its default
+    diff = [f"{k}: checkpoint {old[k]!r}, given {v!r}" for k, v in new.items()
+            if k not in RESUMABLE_CHANGES and old[k] != v]
+    if old["lr_schedule"] != "constant" and old["epochs"] != cfg.epochs:  # the schedule spans the epochs
+        diff.append(f"epochs: checkpoint {old['epochs']!r}, given {cfg.epochs!r} (the {old['lr_schedule']} "
+                    "learning-rate schedule spans the epochs: cut such a run with --max-minutes)")
     if diff:
         raise ValueError(f"--resume: the run in {path.parent} was made with other settings ("
                          + "; ".join(diff) + f"); only {', '.join(RESUMABLE_CHANGES)} may change")
