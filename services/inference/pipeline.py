@@ -164,7 +164,7 @@ def make_plan(g: RankedGrasp, cam: CameraInfo, k: CameraIntrinsics, cell: str, m
     return GraspPlan(
         job_id=new_job_id(), cell=cell,
         grasp=PlanGrasp(x=w.x, y=w.y, z=w.z, yaw_rad=w.yaw, width_m=w.width, quality=float(g.grasp.quality)),
-        heights=PlanHeights(predicted_m=float(g.h_pred), measured_m=_num(g.h_meas)),
+        heights=PlanHeights(predicted_m=float(g.h_pred), measured_m=_num(g.h_meas), sigma_m=_num(g.h_sigma)),
         frame=FrameInfo(table_z_m=table_z, T_world_camera=cam.T_world_camera),
         source=model, request_id=request_id)
 

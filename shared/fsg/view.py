@@ -171,19 +171,19 @@ class NetworkView:
                           g.quality, length if length > 0 else None)
 
     def rects_to_view(self, rects_source: np.ndarray) -> np.ndarray:
-        """Grasp rectangle corners (N, 4, 2) in source pixels -> view pixels."""
+        """Grasp rectangle corners (N, 4, 2) in source pixels -> view pixels (float64)."""
         r = np.asarray(rects_source, np.float64)
         if self.is_crop:
-            return (r - np.array([self.x0, self.y0])).astype(np.float32)
+            return r - np.array([self.x0, self.y0])
         u, v = self.source_to_view(r[..., 0], r[..., 1])
-        return np.stack([u, v], -1).astype(np.float32)
+        return np.stack([u, v], -1)
 
     def rects_to_source(self, rects_view: np.ndarray) -> np.ndarray:
         r = np.asarray(rects_view, np.float64)
         if self.is_crop:
-            return (r + np.array([self.x0, self.y0])).astype(np.float32)
+            return r + np.array([self.x0, self.y0])
         u, v = self.view_to_source(r[..., 0], r[..., 1])
-        return np.stack([u, v], -1).astype(np.float32)
+        return np.stack([u, v], -1)
 
 
 def _apply_h(H: np.ndarray, u, v) -> tuple[np.ndarray, np.ndarray]:

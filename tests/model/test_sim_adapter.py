@@ -1,6 +1,7 @@
 """fsg.sim scene dict -> GraspSample: crop offset, heights, categories (scene dict built by hand)."""
 
 import numpy as np
+import pytest
 from fsg.geometry import GraspRectangle
 from fsg.train.sim_adapter import scene_to_sample
 
@@ -14,8 +15,17 @@ def test_scene_to_sample_crops_and_carries_labels():
     r = GraspRectangle.from_grasp(320, 240, np.pi / 2, 30, 12)
     scene = {"rgb": rgb, "depth": depth, "rects": r.points[None].astype(np.float32),
              "grasp_heights": np.array([0.05], np.float32), "grasp_object": np.array([0], np.int32),
-             "objects": [{"index": 0, "categories": ["transparent", "small"]}], "scene_index": 7, "split": "test"}
-    s = scene_to_sample(scene)
+             "objects": [{"index": 0, "categories": ["transparent", "small"]}], "scene_index": 7, "split": "test",
+             "intrinsics": np.array([609.7, 608.6, 319.5, 239.5]), "image_size": np.array([640, 480]),
+             "T_world_camera": np.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 1], [0, 0, 0, 1]]),
+             "table_plane": np.array([0, 0, -1.0, 1.0])}
+    # the metric view (1.4 mm/px): the image centre at the view centre, the rectangle scaled by
+    # (1 m / 1.4 mm) / fx
+    m = scene_to_sample(scene)
+    assert m.rects[0].center == pytest.approx((149.5 + 0.5 / 0.0014 / 609.7, 149.5 + 0.5 / 0.0014 / 608.6), abs=1e-6)
+    assert m.rects[0].width == pytest.approx(30 / 0.0014 / 608.6, rel=1e-6)  # closing along y
+    assert m.intrinsics.fx == pytest.approx(1 / 0.0014)
+    s = scene_to_sample(scene, resolution_m=None)  # the plain centred crop of the old cards
     assert s.rgb.shape == (300, 300, 3) and s.depth.shape == (300, 300) and np.all(s.depth > 0)
     assert s.rects[0].center == (150.0, 150.0)
     assert np.allclose(s.heights_m, [0.05]) and s.categories == [("transparent", "small")]
