@@ -4,6 +4,9 @@
 #   docker run fsg-cell fsg executor run --adapter sim ...             # executor (simulation)
 # docker-compose.yml runs both with a Zenoh router. The install step is scripts/install_runtime.sh,
 # the same script `make venv` runs for the tested environment (tests/deploy/test_container_files.py).
+# onnxruntime: the OpenVINO build (onnxruntime-openvino, OpenVINO's CPU plugin bundled) on linux/amd64,
+# the plain build on other platforms (pyproject.toml's markers); the service picks OpenVINO bf16 on
+# AMX / AVX-512 bf16 hosts (FSG_PROVIDER=auto, the default; FSG_PROVIDER=cpu for the CPU provider).
 
 # ---- builder: a virtual environment at /opt/venv with the runtime extras --------------------------
 FROM python:3.11-slim AS builder

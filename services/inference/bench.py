@@ -175,9 +175,12 @@ class ServiceProcess:
 def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 200, seed: int = 0,
         concurrencies=(1, 2, 4, 8), threads: int = 0, workers: int = 1, url: str | None = None,
         json_path: str | None = None, show: bool = True, provider: str = "auto", precision: str = "auto") -> dict:
+    import logging
+
     import httpx
     from tqdm import tqdm
 
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # no log line per request in the measured loop
     mdir, random_weights = ensure_model(Path(models_dir), model, seed)
     card = json.loads((mdir / f"{model}.json").read_text())
     rgb, depth = synthetic_frame(seed)

@@ -128,14 +128,21 @@ def openvino_options(precision: str, threads: int = 0, device: str = "CPU", stre
     return opts
 
 
+def openvino_devices() -> list[str]:
+    """The OpenVINO devices onnxruntime sees (CPU, GPU, NPU...); [] without the OpenVINO build."""
+    if not openvino_available():
+        return []
+    from onnxruntime.capi import _pybind_state as C
+
+    lister = getattr(C, "get_available_openvino_device_ids", None)
+    return list(lister()) if lister else []
+
+
 def _openvino_unavailable(device: str) -> str | None:
     """Why an OpenVINO session on `device` cannot start, or None when it may."""
     if not openvino_available():
         return "the OpenVINO provider is not installed (package onnxruntime-openvino)"
-    from onnxruntime.capi import _pybind_state as C
-
-    lister = getattr(C, "get_available_openvino_device_ids", None)
-    devices = list(lister()) if lister else []
+    devices = openvino_devices()
     if devices and device.split(".")[0] not in {d.split(".")[0] for d in devices}:
         return f"OpenVINO device {device!r} is not available (available: {', '.join(devices)})"
     return None

@@ -16,6 +16,7 @@ from fsg.ort_session import (
     cpu_has_bf16,
     make_session,
     openvino_available,
+    openvino_devices,
     resolve,
 )
 
@@ -23,6 +24,11 @@ MODELS = Path(__file__).resolve().parents[2] / "models"
 AMX = frozenset({"avx512f", "amx_tile", "amx_bf16"})
 AVX512_BF16 = frozenset({"avx512f", "avx512_bf16"})
 PLAIN = frozenset({"sse4_2", "avx2"})
+
+
+def absent_openvino_device() -> str:
+    """An OpenVINO device name this machine lacks (a real reason for OpenVINO not to start)."""
+    return next(d for d in ("NPU", "GPU", "HDDL") if d not in openvino_devices())
 
 
 def test_cpu_flags_from_cpuinfo(tmp_path):
@@ -93,13 +99,6 @@ def _one_warning(fn):
         lg.removeHandler(handler)
 
 
-def _absent_openvino_device() -> str:
-    from onnxruntime.capi import _pybind_state as C
-
-    have = set(getattr(C, "get_available_openvino_device_ids", list)()) if openvino_available() else set()
-    return next(d for d in ("NPU", "GPU", "HDDL") if d not in have)
-
-
 def _runs(sess) -> None:
     x = np.zeros((1, 1, 300, 300), np.float32)
     outs = sess.run(None, {"input": x})
@@ -107,7 +106,7 @@ def _runs(sess) -> None:
 
 
 def test_openvino_on_an_absent_device_falls_back_to_cpu_with_one_warning():
-    dev = _absent_openvino_device()
+    dev = absent_openvino_device()
     (sess, provider, precision), warns = _one_warning(lambda: make_session(
         MODELS / "ggcnn2-depth.onnx", "openvino", "bf16", 1, device=dev))
     assert (provider, precision) == ("cpu", "fp32") and sess.get_providers() == ["CPUExecutionProvider"]

@@ -14,7 +14,7 @@ from importlib import metadata
 import httpx
 import pytest
 from conftest import REPO, files_for
-from fsg.ort_session import cpu_has_bf16, openvino_available, resolve
+from fsg.ort_session import cpu_has_bf16, openvino_available, openvino_devices, resolve
 from packaging.requirements import Requirement
 from test_ops import metric
 
@@ -52,10 +52,7 @@ def test_models_report_the_provider_and_precision_they_run_on(client, scene):
 
 
 def test_a_provider_that_cannot_start_gives_the_cpu_provider_and_stays_ready(make_server, scene):
-    from onnxruntime.capi import _pybind_state as C
-
-    have = set(getattr(C, "get_available_openvino_device_ids", list)()) if openvino_available() else set()
-    absent = next(d for d in ("NPU", "GPU", "HDDL") if d not in have)
+    absent = next(d for d in ("NPU", "GPU", "HDDL") if d not in openvino_devices())
     srv = make_server(models=["ggcnn2-depth"], provider="openvino", precision="bf16", openvino_device=absent)
     assert httpx.get(srv.url + "/readyz", timeout=10).json()["ready"] is True
     (m,) = httpx.get(srv.url + "/v1/models", timeout=10).json()["models"]
