@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-TRAIN_SCENES=${TRAIN_SCENES:-1500}
+TRAIN_SCENES=${TRAIN_SCENES:-1800}
 TEST_SCENES=${TEST_SCENES:-300}
 EPOCHS=${EPOCHS:-17}
 MAX_MIN=${MAX_MIN:-90}

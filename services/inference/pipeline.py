@@ -20,8 +20,8 @@ import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
 from fsg.preprocess import PreprocessError, TemporalFilter, ensure_plane, normalise_input, view_depth
-from fsg.view import NetworkView, ViewError, card_resolution, network_view
 from fsg.schemas import CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
+from fsg.view import NetworkView, ViewError, card_resolution, network_view
 
 from . import decode as dec
 from .errors import ApiError, bad_input

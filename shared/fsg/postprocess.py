@@ -26,8 +26,8 @@ from .geometry import (
     WorldGrasp,
     pixel_grasp_to_world,
 )
-from .view import NetworkView
 from .primitives import HandConstants, PrimitiveChoice, select_primitive
+from .view import NetworkView
 
 #: card output.height_sigma of a model whose height_logvar map is the log-variance of height_m / height_scale_m.
 HEIGHT_SIGMA_ENCODING = "logvar_normalised"

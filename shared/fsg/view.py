@@ -228,7 +228,6 @@ def metric_view(intrinsics: CameraIntrinsics, plane: TablePlane, centre_px: tupl
         raise ViewError("camera.table_plane: the ROI centre does not look at the table plane", "camera.table_plane")
     c = (size - 1) / 2.0
     cx, cy = c - f * r_v[0] / r_v[2], c - f * r_v[1] / r_v[2]
-    view = NetworkView(k, R_sv, f, f, cx, cy, size, H, float(resolution_m))
     s = size - 1
     corners = np.array([[0, 0], [s, 0], [s, s], [0, s]], np.float64)
     rays = np.stack([(corners[:, 0] - cx) / f, (corners[:, 1] - cy) / f, np.ones(4)], -1) @ R_sv.T

@@ -7,7 +7,6 @@ import sys
 import numpy as np
 import pytest
 from fsg.geometry import D435_640x480, TablePlane, angle_difference
-from fsg.view import crop_view
 from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
 from fsg.preprocess import (
     PreprocessError,
@@ -21,6 +20,7 @@ from fsg.preprocess import (
     preprocess_frame,
     spatial_filter,
 )
+from fsg.view import crop_view
 
 
 def test_spatial_filter_smooths_but_keeps_edges():

@@ -4,7 +4,14 @@ import math
 
 import numpy as np
 import pytest
-from fsg.geometry import D435_640x480, CameraIntrinsics, PinholeCamera, PixelGrasp, TablePlane, angle_difference
+from fsg.geometry import (
+    CameraIntrinsics,
+    D435_640x480,
+    PinholeCamera,
+    PixelGrasp,
+    TablePlane,
+    angle_difference,
+)
 from fsg.sim.randomise import camera_pose
 from fsg.sim.scene import _plane_world_to_camera
 from fsg.view import ViewError, crop_view, metric_view, network_view

@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from fsg.geometry import GraspRectangle
-
 from fsg.view import DEFAULT_GROUND_RESOLUTION_M, network_view
 
 from .datasets import GraspSample, sample_from_view
