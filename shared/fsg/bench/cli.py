@@ -169,6 +169,19 @@ def _serve(args) -> int:
                                 precision=args.precision) or 0)
 
 
+def _ood(out: Path, models_dir: str, scenes: int) -> None:
+    """The out-of-distribution suite (fsg.train.ood) for every model: ood_bench.json and .md."""
+    from ..train.ood import evaluate_suites, format_suites, write_json
+
+    paths = [p for p in (Path(models_dir) / f"{n}.onnx" for n in ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")) if p.exists()]
+    res = evaluate_suites(paths, scenes=scenes, suite_dir="data/ood", workers=2)
+    table = format_suites(res)
+    print(table)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(res, out / "ood_bench.json")
+    (out / "ood_bench.md").write_text(f"OOD suite, {scenes} scenes per suite\n\n{table}\n")
+
+
 def _all(args) -> int:
     cfg = REDUCED if args.reduced else FULL
     out = Path(args.out)
@@ -180,6 +193,7 @@ def _all(args) -> int:
     _serve(ns(json=str(out / "serve_bench.json"), seed=args.seed, requests=cfg["serve_requests"],
               models=args.models, out=args.out, model="fsg", threads=0, workers=1, concurrency=[1, 2, 4, 8],
               provider="auto", precision="auto"))
+    _ood(out, args.models, scenes=10 if args.reduced else 100)
     objects = None
     if args.reduced:
         from ..sim.objects import object_library
