@@ -249,10 +249,13 @@ def metric_view(intrinsics: CameraIntrinsics, plane: TablePlane, centre_px: tupl
 
 
 def network_view(intrinsics: CameraIntrinsics, plane: TablePlane, size: int, resolution_m: float | None,
-                 centre_px: tuple[float, float] | None = None, roi_xy: tuple[int, int] | None = None) -> NetworkView:
+                 centre_px: tuple[float, float] | None = None, roi_xy: tuple[int, int] | None = None,
+                 margin_px: float = 0.5) -> NetworkView:
     """The view a model card asks for: `metric_view` when it states a ground resolution, else the
     plain crop. The view is centred on source pixel centre_px, or on the centre of the size x size
-    ROI whose top-left corner is roi_xy, or on the image centre."""
+    ROI whose top-left corner is roi_xy, or on the image centre. margin_px: how far (px) the view
+    may reach past the image border (the service: 0.5; training data: a few pixels, where a
+    calibration error moved a view drawn to fit just past the border)."""
     k = intrinsics
     if centre_px is None:
         if roi_xy is not None:
@@ -266,7 +269,7 @@ def network_view(intrinsics: CameraIntrinsics, plane: TablePlane, size: int, res
                 raise ViewError(f"image {k.width}x{k.height} is smaller than the {size}x{size} network input", "rgb")
             roi_xy = (int(np.clip(roi_xy[0], 0, k.width - size)), int(np.clip(roi_xy[1], 0, k.height - size)))
         return crop_view(k, roi_xy[0], roi_xy[1], size, plane)
-    return metric_view(k, plane, centre_px, resolution_m, size)
+    return metric_view(k, plane, centre_px, resolution_m, size, margin_px)
 
 
 def card_resolution(input_spec: dict | None) -> float | None:
