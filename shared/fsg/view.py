@@ -250,12 +250,12 @@ def metric_view(intrinsics: CameraIntrinsics, plane: TablePlane, centre_px: tupl
 
 def network_view(intrinsics: CameraIntrinsics, plane: TablePlane, size: int, resolution_m: float | None,
                  centre_px: tuple[float, float] | None = None, roi_xy: tuple[int, int] | None = None,
-                 margin_px: float = 0.5) -> NetworkView:
+                 margin_px: float = 6.0) -> NetworkView:
     """The view a model card asks for: `metric_view` when it states a ground resolution, else the
     plain crop. The view is centred on source pixel centre_px, or on the centre of the size x size
     ROI whose top-left corner is roi_xy, or on the image centre. margin_px: how far (px) the view
-    may reach past the image border (the service: 0.5; training data: a few pixels, where a
-    calibration error moved a view drawn to fit just past the border)."""
+    may reach past the image border, filled from the replicated border (colour) and by inpainting
+    (depth): a plane-fit error moves a view that just fits by a pixel or two."""
     k = intrinsics
     if centre_px is None:
         if roi_xy is not None:

@@ -20,8 +20,6 @@ from fsg.view import DEFAULT_GROUND_RESOLUTION_M, network_view
 
 from .datasets import GraspSample, sample_from_view
 
-TRAIN_VIEW_MARGIN_PX = 6.0
-
 
 def scene_to_sample(scene: dict, resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> GraspSample:
     rects = [GraspRectangle(np.asarray(p, np.float64)) for p in scene["rects"]]
@@ -32,10 +30,8 @@ def scene_to_sample(scene: dict, resolution_m: float | None = DEFAULT_GROUND_RES
     from fsg.sim.dataset import scene_camera, scene_table_plane
 
     # the random world draws cameras whose view fits the image for the true plane; the recorded
-    # plane (with its fit error) may move it a pixel or two past the border: those are resampled
-    # from the replicated border (colour) and inpainted (depth)
-    view = network_view(scene_camera(scene).intrinsics, scene_table_plane(scene), 300, resolution_m,
-                        margin_px=TRAIN_VIEW_MARGIN_PX)
+    # plane (with its fit error) may move it a pixel or two past the border (network_view's margin)
+    view = network_view(scene_camera(scene).intrinsics, scene_table_plane(scene), 300, resolution_m)
     sample = sample_from_view(scene["rgb"], scene["depth"], rects, view,
                                heights_m=[float(h) for h in np.asarray(scene["grasp_heights"]).ravel()],
                                categories=cats, object_ids=gobj,
