@@ -57,7 +57,7 @@ class ServiceState:
         self.metrics = Metrics()
         self.registry = ModelRegistry(settings.models_dir, settings.models, settings.intra_op_threads,
                                       settings.verify_sha256, settings.warmup_runs, settings.provider,
-                                      settings.precision, settings.openvino_device, settings.streams)
+                                      settings.precision, settings.openvino_device, settings.openvino_streams)
         self.filters = TemporalFilters(settings.max_streams)
         self.pool: ThreadPoolExecutor | None = None
         self.publisher: PlanPublisher | None = None

@@ -44,7 +44,9 @@ class Settings(BaseSettings):
     provider: str = "auto"  # auto | cpu | openvino
     precision: str = "auto"  # auto | fp32 | bf16
     openvino_device: str = "CPU"  # OpenVINO device_type (CPU, GPU, NPU)
-    openvino_streams: int = Field(default=0, ge=0)  # OpenVINO inference streams; 0 = one per worker
+    # OpenVINO inference streams of a session: 1 keeps both cores on one request (measured with 2 workers:
+    # 2 streams halve each request's threads, c1 p50 +50%, no clear throughput gain; README "Latency")
+    openvino_streams: int = Field(default=1, ge=1)
 
     # Concurrency: `workers` requests are processed at once, `queue_size` more may wait.
     workers: int = Field(default=1, ge=1, le=64)
@@ -88,11 +90,6 @@ class Settings(BaseSettings):
             key, _, msg = str(exc).partition(": ")
             raise ValueError(f"FSG_{key.upper()}: {msg}") from None
         return self
-
-    @property
-    def streams(self) -> int:
-        """OpenVINO inference streams: FSG_OPENVINO_STREAMS, else one per worker."""
-        return self.openvino_streams or self.workers
 
 
 def settings_error(exc) -> str:

@@ -83,10 +83,11 @@ def test_model_bench_parity_on_test_scenes_and_the_card_record(random_models, tm
     data, models = tmp_path / "test", tmp_path / "models"
     shutil.copytree(random_models, models)
     assert main(["data", "generate", "--out", str(data), "--split", "test", "--scenes", "3", "--seed", "2"]) == 0
+    (tmp_path / "suite").symlink_to(data)  # an out-of-distribution split, scored under its own name
     before = json.loads((models / "ggcnn2-depth.json").read_text())
     res = model_bench.run(["ggcnn2-depth"], str(models), str(data), threads=1, repeats=2, warmup=1,
                           eval_scenes=2, work_dir=str(tmp_path / "int8"), update_cards=True,
-                          provider="openvino", precision="bf16")
+                          provider="openvino", precision="bf16", ood_dirs=[str(tmp_path / "suite")])
     (row,) = res["rows"]
     ref, *others = row["runtimes"]
     assert (ref["provider"], ref["precision"]) == ("cpu", "fp32") and ref["splits"]["test"]["parity"]["ok"]
@@ -97,9 +98,12 @@ def test_model_bench_parity_on_test_scenes_and_the_card_record(random_models, tm
         return
     sp = others[0]["splits"]["test"]
     assert sp["scenes"] == ref["splits"]["test"]["scenes"] and 0 <= sp["top1"] <= 1
+    assert set(others[0]["splits"]) == {"test", "suite"}
     rec = after.pop("runtime")
     assert after == before  # only the runtime key changed
-    assert rec["bf16_parity"] == sp["parity"]["ok"] and rec["onnx_sha256"] == before["onnx_sha256"]
+    assert set(rec["checks"]) == {"test", "suite"}
+    assert rec["bf16_parity"] == all(s["parity"]["ok"] for s in others[0]["splits"].values())
+    assert rec["onnx_sha256"] == before["onnx_sha256"]
     assert card_bf16_parity({**before, "runtime": rec}) is rec["bf16_parity"]
     assert res["cards_written"] == [str(models / "ggcnn2-depth.json")]
 

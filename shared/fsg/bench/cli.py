@@ -71,7 +71,8 @@ def register(sub) -> None:
     m.add_argument("--threads", type=int, default=2)
     m.add_argument("--repeats", type=int, default=FULL["model_repeats"])
     m.add_argument("--eval-scenes", type=int, default=100)
-    m.add_argument("--ood-data", default=None, help="an out-of-distribution split, scored like --data")
+    m.add_argument("--ood-data", action="append", default=None, metavar="DIR",
+                   help="an out-of-distribution split scored like --data (repeatable; e.g. data/ood/<suite>)")
     m.add_argument("--write-cards", action="store_true",
                    help="record the bf16 parity verdict in each card's 'runtime' key (keeps provider auto off "
                         "bf16 where it failed)")
@@ -154,7 +155,7 @@ def _model(args) -> int:
     model_bench.run(names, args.models, args.data, args.threads, args.repeats, seed=args.seed,
                     json_path=args.json or str(Path(args.out) / "model_bench.json"),
                     eval_scenes=args.eval_scenes, work_dir=str(Path(args.out) / "int8"),
-                    ood_dir=args.ood_data, update_cards=args.write_cards, provider=args.provider,
+                    ood_dirs=args.ood_data, update_cards=args.write_cards, provider=args.provider,
                     precision=args.precision)
     return 0
 

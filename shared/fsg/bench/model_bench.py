@@ -7,8 +7,9 @@ verdict is part of the result. Times are per single 300 x 300 image (batch 1), m
 median, p90 and p95 over `repeats` after `warmup` runs.
 
 Execution providers (`RUNTIMES`, fsg.ort_session): CPU provider fp32, OpenVINO fp32 and OpenVINO
-bf16, each timed and scored (top-1, height MAE) on the test split (and an out-of-distribution
-split, `ood_dir`, when given) against the CPU provider in fp32. Parity (`parity`): top-1 at most
+bf16, each timed and scored (top-1, height MAE) on the test split (and on out-of-distribution
+splits, `ood_dirs`, e.g. the suites of fsg.train.ood in data/ood/<suite>) against the CPU provider
+in fp32. Parity (`parity`): top-1 at most
 `PARITY_TOP1_POINTS` lower and height MAE at most `PARITY_HEIGHT_MM` higher. `write_cards` records
 the bf16 verdict in each model card's `runtime` key, which keeps provider `auto` off bf16 for a
 model that failed it.
@@ -46,13 +47,15 @@ def _time(fn, repeats: int, warmup: int) -> dict:
             "p95_ms": round(ts[math.ceil(0.95 * len(ts)) - 1], 3), "min_ms": round(ts[0], 3)}
 
 
-def _test_samples(data_dir: str | None, n: int):
-    """Pre-processed test samples (fsg.train.datasets, the service's pre-processing), or []."""
+def _test_samples(data_dir: str | None, n: int, card: dict):
+    """Pre-processed test samples (fsg.train.datasets, the service's pre-processing at the card's ground
+    resolution), or []."""
     if not data_dir:
         return []
     from ..train.datasets import load_samples
+    from ..view import card_resolution
 
-    return load_samples(data_dir, limit=n)
+    return load_samples(data_dir, limit=n, resolution_m=card_resolution(card.get("input")))
 
 
 def _calibration_inputs(card: dict, samples, n: int, seed: int) -> list[np.ndarray]:
@@ -153,7 +156,7 @@ def bench_runtimes(onnx_path: Path, card: dict, x: np.ndarray, suites: dict[str,
 
 
 def bench_model(name: str, models_dir: Path, data_dir: str | None, threads: int, repeats: int,
-                warmup: int, seed: int, work_dir: Path, eval_scenes: int, ood_dir: str | None = None,
+                warmup: int, seed: int, work_dir: Path, eval_scenes: int, ood_dirs: list[str] | None = None,
                 runtimes=RUNTIMES) -> dict:
     card = json.loads((models_dir / f"{name}.json").read_text())
     onnx_path = models_dir / f"{name}.onnx"
@@ -189,9 +192,9 @@ def bench_model(name: str, models_dir: Path, data_dir: str | None, threads: int,
         row["torch-bf16"] = _time(bf16, repeats, warmup)
     except ImportError:
         row["torch-fp32"] = row["torch-bf16"] = None
-    loaded = _test_samples(data_dir, eval_scenes + 16)
+    loaded = _test_samples(data_dir, eval_scenes + 16, card)
     samples, calib = loaded[:eval_scenes], loaded[eval_scenes:]  # calibrate on scenes not scored
-    suites = {"test": samples, "ood": _test_samples(ood_dir, eval_scenes)}
+    suites = {"test": samples, **{Path(d).name: _test_samples(d, eval_scenes, card) for d in ood_dirs or ()}}
     row["runtimes"] = bench_runtimes(onnx_path, card, x, suites, threads, repeats, warmup, runtimes)
     row["ort-fp32"] = row["runtimes"][0]["latency"]  # the CPU provider in fp32
     # int8: quantise, time, and check accuracy against fp32 on the test split
@@ -221,14 +224,14 @@ def _int8_verdict(fp32: Path, int8: Path, card: dict, samples, threads: int) -> 
 
 def run(models: list[str], models_dir: str, data_dir: str | None, threads: int = 2, repeats: int = 30,
         warmup: int = 5, seed: int = 0, json_path: str | None = None, eval_scenes: int = 100,
-        work_dir: str = "bench-results/int8", ood_dir: str | None = None, update_cards: bool = False,
+        work_dir: str = "bench-results/int8", ood_dirs: list[str] | None = None, update_cards: bool = False,
         provider: str | None = None, precision: str | None = None) -> dict:
     from tqdm import tqdm
 
     rows = []
     for name in tqdm(models, desc="bench model", unit="model"):
         rows.append(bench_model(name, Path(models_dir), data_dir, threads, repeats, warmup, seed,
-                                Path(work_dir), eval_scenes, ood_dir, select_runtimes(provider, precision)))
+                                Path(work_dir), eval_scenes, ood_dirs, select_runtimes(provider, precision)))
     table = [[r["model"]] + [f"{r[v]['median_ms']:.1f}" if r.get(v) else "n/a" for v in VARIANTS]
              + [_verdict_text(r["int8_accuracy"])] for r in rows]
     print_table(["model", *[f"{v} ms" for v in VARIANTS], "int8 accepted"], table)
