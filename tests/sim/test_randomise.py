@@ -81,3 +81,26 @@ def test_the_recorded_geometry_rebuilds_the_camera(world):
     # the recorded plane (with the draw's fit error) is within a few mm of the camera height
     assert plane.d == pytest.approx(s["draw"]["height_m"], abs=0.0031)  # the camera height +- the fit error
     world.apply_draw(None)
+
+
+def test_generate_refuses_inconsistent_world_options(tmp_path):
+    from fsg.sim.dataset import DatasetError, generate
+
+    with pytest.raises(DatasetError, match="--world random"):
+        generate(tmp_path / "a", 1, sensor="mix")  # the mix is drawn per scene of the random world
+    with pytest.raises(DatasetError, match="split must be"):
+        generate(tmp_path / "b", 1, split="validation")
+    with pytest.raises(DatasetError, match="world must be"):
+        generate(tmp_path / "c", 1, world="moon")
+    generate(tmp_path / "d", 1, split="holdout", overrides={"height_m": 0.8}, progress=False)
+    with pytest.raises(DatasetError, match="overrides"):  # the same directory, another configuration
+        generate(tmp_path / "d", 1, split="holdout", overrides={"height_m": 0.9}, progress=False)
+
+
+def test_fixed_draw_changes_one_thing():
+    d = fixed_draw(np.random.default_rng(0), "fuzzy", height_m=0.6)
+    ref = fixed_draw(np.random.default_rng(0), "fuzzy")
+    diff = {k for k, v in d.to_dict().items() if v != ref.to_dict()[k]}
+    assert diff == {"height_m"}
+    with pytest.raises(ValueError, match="table must be one of"):
+        fixed_draw(np.random.default_rng(0), table="purple")
