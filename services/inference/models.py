@@ -142,9 +142,10 @@ class ModelRegistry:
                                      f"the card's onnx_sha256 {card.sha256[:12]}...")
             log.warning("model %s: sha256 differs from its card", name)
         card.sha256 = digest
-        sess, provider, precision = make_session(
-            onnx_path, self.provider, self.precision, self.intra_op_threads, bf16_parity=card_bf16_parity(card.raw),
-            device=self.openvino_device, streams=self.openvino_streams)
+        parity = card_bf16_parity({**card.raw, "onnx_sha256": digest})  # a verdict of this very file only
+        sess, provider, precision = make_session(onnx_path, self.provider, self.precision, self.intra_op_threads,
+                                                 bf16_parity=parity, device=self.openvino_device,
+                                                 streams=self.openvino_streams)
         inputs = sess.get_inputs()
         if len(inputs) != 1 or inputs[0].name != "input":
             raise ModelLoadError(f"model {name!r}: expected one input named 'input'")
