@@ -153,3 +153,19 @@ def test_parity_reports_every_map(tmp_path):
     p = export_onnx(m, tmp_path / "d.onnx")
     d = parity(m, p, np.zeros((1, 1, 300, 300), np.float32))
     assert list(d) == ["quality", "cos2", "sin2", "width"]
+
+
+def test_height_logvar_gradient_stays_in_its_head():
+    """The log-variance's NLL trains its 1x1 head only: no gradient reaches the shared trunk or the
+    other heads (an NLL through the trunk drowned the grasp maps' MSE in training)."""
+    import torch
+    from fsg.model.networks import build_model
+
+    torch.manual_seed(0)
+    m = build_model("fsg").train()
+    outs = dict(zip(m.output_names, m(torch.randn(1, 4, 64, 64))))
+    outs["height_logvar"].sum().backward()
+    assert m.heads["height_logvar"].weight.grad.abs().sum() > 0
+    for name, p in m.named_parameters():
+        if not name.startswith("heads.height_logvar"):
+            assert p.grad is None or float(p.grad.abs().sum()) == 0.0, name

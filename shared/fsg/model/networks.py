@@ -99,7 +99,10 @@ class GGCNN2Net(nn.Module):
         f = self.features(x)
         out = []
         for name in self.spec.heads:
-            y = self.heads[name](f)
+            # the log-variance head reads detached features: its NLL trains that head alone and
+            # never the shared trunk (an NLL through the trunk drowned the maps' MSE: FSG's
+            # quality map stayed flat, 0 % top-1 after 10 epochs of session 4's first run)
+            y = self.heads[name](f.detach() if name == "height_logvar" else f)
             if not self.training and name in ("width", "height"):
                 y = y.clamp(0.0, 1.0)
             elif not self.training and name == "height_logvar":
