@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 TRAIN_SCENES=${TRAIN_SCENES:-1800}
 TEST_SCENES=${TEST_SCENES:-300}
-EPOCHS=${EPOCHS:-17}
+EPOCHS=${EPOCHS:-12}
 MAX_MIN=${MAX_MIN:-90}
 export OMP_NUM_THREADS=2
 
@@ -27,23 +27,25 @@ if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_test5 ]]; then
 fi
 
 mkdir -p runs/cache models runs/make
-rm -f runs/cache/train.pkl runs/cache/test.pkl  # pre-processed crops of THIS data, rebuilt once
-# The shipped run: every model the same EPOCHS, Adam lr 1e-3 cosine-annealed to 5e-5 over them, batch 32,
-# seed 0, patience 8 (best validation epoch kept), bf16 autocast; FSG with the height loss weighted 10
-# (plain MSE leaves the H head untrained) and its log-variance head on the Gaussian NLL. The networks
-# see the metric view (fsg.view, 1.4 mm/px). 3e-3 killed every ReLU of FSG. A run cut by MAX_MIN
-# continues with RESUME=1 (fsg train --resume from runs/make/<name>/last.pt).
-train() {  # name threads minutes [extra args]
-  local name=$1 threads=$2 minutes=$3; shift 3
-  OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train --out "runs/make/$name" \
-      --lr 1e-3 --lr-schedule cosine --max-minutes "$minutes" --epochs "$EPOCHS" --patience 8 \
-      --threads "$threads" --cache runs/cache/train.pkl ${RESUME:+--resume} "$@"
+rm -f runs/cache/train5.pkl runs/cache/test5.pkl  # pre-processed views of THIS data, rebuilt once
+# The shipped run: every model the same EPOCHS (12: this session's CPU), Adam cosine-annealed to 5 % of
+# its lr over them (lr 1e-3; FSG 5e-4), batch 32, seed 0, patience 8 (best validation epoch kept), bf16
+# autocast; FSG with the height loss weighted 10 (plain MSE leaves the H head untrained) and its
+# log-variance head on the Gaussian NLL (detached features). The networks see the metric view
+# (fsg.view, 1.4 mm/px). FSG at 5e-4: at 1e-3 50-69 % of the ReLU channels of its layers 4-8 were dead
+# after 4 epochs (RGB-D baseline at 1e-3: 3-25 %) and its quality map stalled; 3e-3 killed all of
+# them in session 1. A run cut by MAX_MIN continues with RESUME=1 (fsg train --resume).
+train() {  # name threads minutes lr [extra args]
+  local name=$1 threads=$2 minutes=$3 lr=$4; shift 4
+  OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train5 --out "runs/make/$name" \
+      --lr "$lr" --lr-schedule cosine --max-minutes "$minutes" --epochs "$EPOCHS" --patience 8 \
+      --threads "$threads" --cache runs/cache/train5.pkl ${RESUME:+--resume} "$@"
 }
-train fsg 2 "$MAX_MIN" --height-weight 10
-train ggcnn2-rgbd 1 "$MAX_MIN" & train ggcnn2-depth 1 "$MAX_MIN"; wait
+train fsg 2 "$MAX_MIN" 5e-4 --height-weight 10
+train ggcnn2-rgbd 1 "$MAX_MIN" 1e-3 & train ggcnn2-depth 1 "$MAX_MIN" 1e-3; wait
 for name in fsg ggcnn2-rgbd ggcnn2-depth; do
   $PY -m fsg.cli release --model "$name" --train data/train5 --test data/test5 --models models --runs runs/make \
-      --skip-train --threads 2 --test-cache runs/cache/test.pkl
+      --skip-train --threads 2 --test-cache runs/cache/test5.pkl
 done
 $PY -m fsg.train.report models > docs/model-results.md
 # the out-of-distribution suite (fsg.train.ood), generated under data/ood when missing
