@@ -169,3 +169,18 @@ def test_height_logvar_gradient_stays_in_its_head():
     for name, p in m.named_parameters():
         if not name.startswith("heads.height_logvar"):
             assert p.grad is None or float(p.grad.abs().sum()) == 0.0, name
+
+
+def test_fsg_with_plain_convolutions_for_the_doconv_ab(tmp_path):
+    """build_model(doconv=False): FSG's filters and heads without DO-Conv; its checkpoint reloads as such."""
+    import torch
+    from fsg.model.doconv import has_doconv
+    from fsg.model.export import load_checkpoint
+    from fsg.model.networks import build_model
+
+    plain, do = build_model("fsg", doconv=False), build_model("fsg")
+    assert not has_doconv(plain) and has_doconv(do)
+    assert plain.output_names == do.output_names
+    torch.save({"model_name": "fsg", "state_dict": plain.state_dict(), "config": {"doconv": False}}, tmp_path / "c.pt")
+    back = load_checkpoint(tmp_path / "c.pt")
+    assert not has_doconv(back)

@@ -19,7 +19,7 @@ mode to [LOGVAR_MIN, LOGVAR_MAX] (sigma 0.2 mm .. 0.54 m).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 from torch import nn
@@ -111,11 +111,13 @@ class GGCNN2Net(nn.Module):
         return tuple(out)
 
 
-def build_model(name: str) -> GGCNN2Net:
-    """Build "fsg", "ggcnn2-rgbd" or "ggcnn2-depth" (fresh random weights)."""
+def build_model(name: str, doconv: bool | None = None) -> GGCNN2Net:
+    """Build "fsg", "ggcnn2-rgbd" or "ggcnn2-depth" (fresh random weights); doconv overrides the
+    spec's DO-Conv choice (the A/B of FSG with plain convolutions)."""
     if name not in SPECS:
         raise ValueError(f"model name must be one of {list(SPECS)}, got {name!r}")
-    return GGCNN2Net(SPECS[name])
+    spec = SPECS[name] if doconv is None else replace(SPECS[name], doconv=bool(doconv))
+    return GGCNN2Net(spec)
 
 
 def count_params(model: nn.Module) -> int:

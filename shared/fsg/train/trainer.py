@@ -79,6 +79,7 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 32
     lr: float = 3e-3
+    doconv: bool | None = None  # None: the model's own choice (FSG: DO-Conv); False: plain convolutions
     lr_schedule: str = "constant"  # "cosine": lr -> lr * lr_min_fraction over `epochs` (per epoch)
     lr_min_fraction: float = 0.05
     seed: int = 0
@@ -277,7 +278,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
-    model = build_model(cfg.model)
+    model = build_model(cfg.model, cfg.doconv)
     heads = model.output_names
     spec = input_spec(cfg.model)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
