@@ -1,7 +1,7 @@
 """Executor settings (pydantic-settings): environment variables `FSG_EXECUTOR_<FIELD>` (nested with
 `__`, e.g. `FSG_EXECUTOR_ZENOH__CONNECT='["tcp/10.0.0.2:7447"]'`), overridden by CLI flags.
 
-Units: metres, radians, seconds, world frame (DESIGN.md: z up, table top z = 0).
+Units: metres, radians, seconds, world frame (README "Conventions": z up, table top z = 0).
 """
 
 from __future__ import annotations

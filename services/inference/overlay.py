@@ -25,7 +25,7 @@ def draw_grasps(rgb: np.ndarray, grasps: list[dict], roi: Roi | NetworkView | No
     for g in grasps:
         p = g["pixel"]
         x, y, a, w = p["x"], p["y"], p["angle_rad"], max(p["width_px"], 2.0)
-        u = np.array([math.cos(a), -math.sin(a)])  # closing direction (DESIGN.md)
+        u = np.array([math.cos(a), -math.sin(a)])  # closing direction (fsg.geometry's pixel convention)
         v = np.array([math.sin(a), math.cos(a)])  # jaw direction
         c = np.array([x, y])
         e1, e2 = c - u * w / 2, c + u * w / 2

@@ -2,7 +2,7 @@
 the Cornell / GG-CNN success match, the pinhole camera, the pixel -> world transform (Eq. 3)
 and a robust table-plane fit.
 
-Conventions (DESIGN.md):
+Conventions (README "Conventions"):
 - Pixel frame: x right, y down, origin top-left of the full image. A grasp angle theta is the
   direction of the closing line (through both fingertips), radians in (-pi/2, pi/2], measured
   from the image x axis counter-clockwise *as the image is viewed*: the unit vector of the
@@ -270,7 +270,7 @@ class CameraIntrinsics:
         return CameraIntrinsics(self.fx, self.fy, self.cx - x0, self.cy - y0, width, height, self.depth_scale)
 
 
-# D435 colour stream at 640 x 480 (one calibrated unit, DESIGN.md).
+# D435 colour stream at 640 x 480 (one calibrated unit).
 D435_640x480 = CameraIntrinsics(fx=609.7, fy=608.6, cx=324.0, cy=227.5, width=640, height=480, depth_scale=0.001)
 
 
@@ -502,7 +502,7 @@ def table_depth_at(plane: TablePlane, intrinsics: CameraIntrinsics, x: float, y:
 def measured_height(depth, intrinsics: CameraIntrinsics, plane: TablePlane, x: float, y: float) -> float:
     """h_m: height (metres) above the table of the depth reading at pixel (x, y); NaN if invalid.
 
-    With a camera looking straight down this is d_t - I_d(x, y) (DESIGN.md).
+    With a camera looking straight down this is d_t - I_d(x, y) (fsg.primitives' docstring).
     """
     d = np.asarray(depth)
     xi, yi = int(round(x)), int(round(y))

@@ -1,4 +1,5 @@
-"""The Zenoh key space of a cell (DESIGN.md). `cell` is the deployment name (default cell1).
+"""The Zenoh key space of a cell (README "A real robot, other cell software"). `cell` is the deployment
+name (default cell1).
 
 Key segments may not contain '/', wildcards ('*', '$*', '**'), '?' or '#'.
 """

@@ -8,7 +8,7 @@ component's best quality and kept `min_distance` pixels apart. A quality map is 
 the graspable part of an object, so its centre, not an arbitrary peak near the rim, is chosen:
 on the 24 unseen test objects the median distance of the top grasp from the object's centroid
 fell from 0.75 to 0.09 object radii (plateau_rel 0.3 vs a strict 1 % local-maximum rule). Angle =
-0.5 * atan2(sin 2theta, cos 2theta) (DESIGN.md convention), width = W * width_scale_px, height
+0.5 * atan2(sin 2theta, cos 2theta) (fsg.geometry's angle convention), width = W * width_scale_px, height
 h* = H * height_scale_m (metres above the table), each read around the grasp centre.
 """
 

@@ -1,6 +1,6 @@
 """Soft grasping primitives (paper Sec. III-C, Eq. 7) as pure functions.
 
-World frame (DESIGN.md): z up, heights in metres above the table plane. All closing heights
+World frame (README "Conventions"): z up, heights in metres above the table plane. All closing heights
 here are *fingertip* heights above the table: the height of the midpoint between the two
 fingertips of the open hand when the fingers start to close.
 

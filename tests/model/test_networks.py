@@ -35,7 +35,7 @@ def test_unknown_model_name_is_clear():
 def test_architecture_numbers():
     a = architecture_summary("fsg")
     assert a["filters"] == [16, 32, 64, 16]
-    assert 6.5 < a["gflop_300x300"] < 7.1  # DESIGN.md: about 6.8 GFLOP
+    assert 6.5 < a["gflop_300x300"] < 7.1  # docs/model.md: 6.85 GFLOP
     assert architecture_summary("ggcnn2-rgbd")["filters"] == [16, 16, 32, 16]
 
 

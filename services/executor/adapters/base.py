@@ -2,7 +2,7 @@
 executor drives, with a PyBullet implementation (`sim.SimAdapter`) and a UR RTDE one
 (`ur_rtde.URRTDEAdapter`).
 
-Frames and units: poses are TCP poses in the cell's world frame (DESIGN.md: z up, metres, table
+Frames and units: poses are TCP poses in the cell's world frame (README "Conventions": z up, metres, table
 top z = 0). The TCP is the midpoint between the fingertips of the open hand; grasps are executed
 top-down (perpendicular to the table, paper Sec. III-A), so a pose is (x, y, z, yaw): the tool
 points straight down and yaw (rad) is the direction of the closing axis about world z. Speeds in

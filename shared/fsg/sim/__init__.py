@@ -9,7 +9,7 @@ Modules (pybullet is imported only inside `scene` and `dataset`, never at packag
 - `dataset`: `fsg data generate` shards, `load_dataset` / `iter_scenes`, preview and stats.
 - `cli`: `register(subparsers)` adding the `fsg data` command group.
 
-World layout (DESIGN.md): z up, table top z = 0, camera at (0, 0, 1.0) looking straight down,
+World layout (docs/sim.md): z up, table top z = 0, camera at (0, 0, 1.0) looking straight down,
 640 x 480 D435 intrinsics, workspace |x|, |y| <= 0.15 m, basket centred at (0, 0.40, 0).
 """
 

@@ -16,7 +16,7 @@ grasp at jaw offset Y is kept when
 Each label carries the Cornell rectangle (4 corners, full 640 x 480 image; corners 0->1 along the
 closing line, 1->2 along the jaw), the opening width (px), the jaw size (px), and the object's
 true height (m above the table) at the grasp: the highest point of the object between the
-fingers (what the hand must clear: DESIGN.md primitive 2 uses the object's top at the grasp).
+fingers (what the hand must clear: fsg.primitives' primitive 2 uses the object's top at the grasp).
 `label_to_world` maps a label to a `WorldGrasp` (Eq. 3 with the true depth of that top) so the
 executor can validate labels physically with its soft gripper.
 """

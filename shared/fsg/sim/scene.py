@@ -1,6 +1,6 @@
 """`SimWorld`: the PyBullet world of the cell (DIRECT mode, headless) and its overhead camera.
 
-World frame (DESIGN.md): z up, metres, table top z = 0 (a 1.4 x 1.0 m slab), basket centred at
+World frame (README "Conventions", docs/sim.md): z up, metres, table top z = 0 (a 1.4 x 1.0 m slab), basket centred at
 (0, 0.40, 0) (inner 0.20 x 0.20 m, walls 0.08 m), objects dropped in |x|, |y| <= 0.15 m.
 Camera: at (0, 0, 1.0) looking straight down (optical x = world +x, optical y = world -y,
 optical z = world -z), 640 x 480 with `fsg.geometry.D435_640x480` intrinsics. The OpenGL
