@@ -95,14 +95,12 @@ def capture_known(world, rng: np.random.Generator, draw=None, sensor: str | None
     if draw is None:
         frame = world.capture(rng)
         return frame, frame.camera, frame.table_plane
-    saved = world.sensor, world.table_rgb, world.table_kind
     try:
         world.apply_draw(draw)
         if sensor == "ideal":
             world.sensor = "ideal"
         frame = world.capture(rng)
     finally:
-        world.apply_draw(None)
-        world.sensor, world.table_rgb, world.table_kind = saved
+        world.apply_draw(None)  # the world's own camera, light, table and sensor again
     known = PinholeCamera(frame.camera.intrinsics, recorded_extrinsic(frame.camera.T_world_camera, draw))
     return frame, known, recorded_plane(frame.table_plane, draw)

@@ -33,6 +33,8 @@ BASKET_WALL_T = 0.01
 CAMERA_POS = (0.0, 0.0, 1.0)
 NEAR, FAR = 0.05, 3.0
 SENSORS = ("fuzzy", "ideal", "stereo")
+#: What `SimWorld.apply_draw` changes and `apply_draw(None)` gives back.
+_DRAWN_STATE = ("camera", "light", "sensor", "sensor_config", "stereo_config", "table_rgb", "table_kind")
 DEFAULT_LIGHT = {"direction": (0.3, 0.2, 1.0), "ambient": 0.55, "diffuse": 0.45, "specular": 0.05, "shadow": 0}
 
 
@@ -151,6 +153,7 @@ class SimWorld:
         self.table_kind: str | None = None
         self.light = dict(DEFAULT_LIGHT)
         self.draw = None  # the WorldDraw of a randomised scene (fsg.sim.randomise), else None
+        self.stereo_config = None  # fsg.sim.stereo.StereoConfig of a drawn stereo sensor (None: defaults)
         self.new_table_appearance()
 
     def set_camera(self, camera: PinholeCamera) -> None:
@@ -162,16 +165,21 @@ class SimWorld:
 
     def apply_draw(self, draw) -> None:
         """Take a randomised scene's camera, table, light and sensor (fsg.sim.randomise.WorldDraw);
-        None restores the layout's camera, light and the default sensor models."""
+        None gives back what the world had before the first draw (camera, light, table, sensor and
+        its configs; nothing to do when no draw is applied)."""
         from . import randomise
 
-        self.draw = draw
         if draw is None:
-            self.set_camera(default_camera())
-            self.light = dict(DEFAULT_LIGHT)
-            self.sensor_config = SensorConfig()
-            self.stereo_config = None
+            if self.draw is not None:
+                saved = self._pre_draw
+                self.set_camera(saved.pop("camera"))
+                for k, v in saved.items():
+                    setattr(self, k, v)
+            self.draw = None
             return
+        if self.draw is None:
+            self._pre_draw = {k: getattr(self, k) for k in _DRAWN_STATE}
+        self.draw = draw
         T = randomise.camera_pose(draw.height_m, draw.tilt_deg, draw.tilt_azimuth_deg, draw.roll_deg, draw.aim_xy_m)
         self.set_camera(PinholeCamera(draw.camera_intrinsics, T))
         if draw.table is not None:
