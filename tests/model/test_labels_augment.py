@@ -90,3 +90,32 @@ def test_random_augment_is_seeded_and_moves_extra_maps():
     assert np.array_equal(a[0], b[0]) and np.allclose(a[2][0].points, b[2][0].points)
     cx, cy = a[2][0].center
     assert a[3][0][int(round(cy)), int(round(cx))] == pytest.approx(0.05)
+
+
+def test_photometric_changes_colour_and_depth_within_bounds_and_is_seeded():
+    from fsg.train.augment import AugmentConfig, photometric
+
+    rgb = np.full((300, 300, 3), (200, 60, 30), np.uint8)  # a red-brown table
+    depth = np.full((300, 300), 1.0, np.float32)
+    cfg = AugmentConfig(channel_shuffle_p=1.0, grey_p=0.0)
+    outs = [photometric(np.random.default_rng(s), rgb, depth, cfg) for s in range(12)]
+    a, b = photometric(np.random.default_rng(3), rgb, depth, cfg), outs[3]
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    # the dominant channel moves: a red table is seen as green- or blue-dominant too
+    dominant = {int(np.argmax(o[0].reshape(-1, 3).mean(0))) for o in outs}
+    assert len(dominant) >= 2
+    for r, d in outs:
+        assert r.dtype == np.uint8 and d.dtype == np.float32 and r.shape == rgb.shape
+        # depth: ramp <= tan(0.75 deg) * 1.4 mm/px * 212 px (corner) ~ 3.9 mm, noise <= 1 mm sigma
+        assert abs(float(np.median(d)) - 1.0) < 1e-3
+        assert float(np.abs(d - 1.0).max()) < 0.004 + 6 * cfg.depth_noise_m
+    off = AugmentConfig(photometric=False)
+    _, d0, _, _ = augment(np.random.default_rng(1), rgb, depth, [], [], off)
+    assert np.allclose(d0, 1.0)
+
+
+def test_photometric_leaves_a_missing_rgb_missing():
+    from fsg.train.augment import photometric
+
+    r, d = photometric(np.random.default_rng(0), None, np.ones((40, 40), np.float32))
+    assert r is None and d.shape == (40, 40)

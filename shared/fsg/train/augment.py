@@ -1,4 +1,5 @@
-"""Online augmentation for grasp training: rotation, zoom and translation (random crop).
+"""Online augmentation for grasp training: rotation, zoom and translation (random crop), then
+photometric changes of the RGB image and small depth disturbances.
 
 One similarity transform (2x3 matrix, pixel frame of the 300 x 300 input, x right, y down) is
 applied to the RGB image, the depth image (metres), any extra per-pixel maps (e.g. true heights)
@@ -6,6 +7,13 @@ and to the corners of every grasp rectangle, so labels painted afterwards from t
 rectangles stay aligned with the image (and their angles rotate with it). Positive rotation
 angles are counter-clockwise as the image is viewed (OpenCV convention), which is also the sense
 of the grasp angle theta. Areas brought in from outside the image repeat the border (table).
+
+The photometric step (`photometric`, after the geometry; labels untouched) stands for what no
+generator draws exactly: a cell's camera colour response, table colour and light. RGB: per-channel
+gain, brightness offset, contrast, gamma, a random channel order (so a table colour seen in
+training under one hue also appears under others), sometimes grey, and pixel noise. Depth (metres
+along the table normal, already filtered): Gaussian pixel noise of up to `depth_noise_m` and a
+planar ramp of up to `plane_tilt_rad` about the view centre (a table-plane calibration error).
 """
 
 from __future__ import annotations
@@ -25,6 +33,17 @@ class AugmentConfig:
     max_rotation_rad: float = math.pi  # uniform in [-max, max]
     zoom_range: tuple[float, float] = (0.9, 1.1)
     max_shift_px: float = 25.0
+    photometric: bool = True
+    gain_range: tuple[float, float] = (0.75, 1.25)  # per channel, x
+    brightness_range: tuple[float, float] = (-25.0, 25.0)  # 0..255 levels, added
+    contrast_range: tuple[float, float] = (0.7, 1.3)  # about the image mean
+    gamma_range: tuple[float, float] = (0.75, 1.35)
+    channel_shuffle_p: float = 0.3
+    grey_p: float = 0.1
+    rgb_noise_max: float = 6.0  # 0..255 levels, sigma drawn uniform in [0, max]
+    depth_noise_m: float = 0.001  # sigma drawn uniform in [0, max]
+    plane_tilt_rad: float = math.radians(0.75)  # ramp slope drawn uniform in [0, max], any direction
+    ground_resolution_m: float = 0.0014  # metres per pixel of the ramp (the network view's)
 
 
 def similarity_matrix(size: tuple[int, int], rotation_rad: float, zoom: float,
@@ -66,7 +85,40 @@ def random_transform(rng: np.random.Generator, size: tuple[int, int],
     return similarity_matrix(size, rot, zoom, shift)
 
 
+def photometric(rng: np.random.Generator, rgb: np.ndarray | None, depth: np.ndarray,
+                cfg: AugmentConfig = AugmentConfig()) -> tuple[np.ndarray | None, np.ndarray]:
+    """Random colour / light / noise change of rgb (H, W, 3 uint8 or None) and a small depth
+    disturbance of depth (H, W metres); returns new arrays (rgb uint8, depth float32)."""
+    depth = np.asarray(depth, np.float32)
+    h, w = depth.shape
+    if rgb is not None:
+        x = np.asarray(rgb, np.float32)
+        if rng.random() < cfg.channel_shuffle_p:
+            x = x[..., rng.permutation(3)]
+        x = x * rng.uniform(*cfg.gain_range, size=3).astype(np.float32)
+        m = float(x.mean())
+        x = (x - m) * float(rng.uniform(*cfg.contrast_range)) + m + float(rng.uniform(*cfg.brightness_range))
+        x = 255.0 * (np.clip(x, 0.0, 255.0) / 255.0) ** float(rng.uniform(*cfg.gamma_range))
+        if rng.random() < cfg.grey_p:
+            x = np.repeat(x @ np.array([0.299, 0.587, 0.114], np.float32), 3).reshape(h, w, 3)
+        sigma = float(rng.uniform(0.0, cfg.rgb_noise_max))
+        if sigma > 0:
+            x = x + rng.normal(0.0, sigma, x.shape).astype(np.float32)
+        rgb = np.clip(np.rint(x), 0, 255).astype(np.uint8)
+    slope = math.tan(float(rng.uniform(0.0, cfg.plane_tilt_rad))) * cfg.ground_resolution_m  # m per px
+    phi = float(rng.uniform(0.0, 2.0 * math.pi))
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    ramp = slope * (math.cos(phi) * (xx - (w - 1) / 2.0) + math.sin(phi) * (yy - (h - 1) / 2.0))
+    sigma_d = float(rng.uniform(0.0, cfg.depth_noise_m))
+    depth = depth + ramp.astype(np.float32) + rng.normal(0.0, sigma_d, depth.shape).astype(np.float32)
+    return rgb, depth
+
+
 def augment(rng: np.random.Generator, rgb, depth, rects, extra_maps=(), cfg: AugmentConfig = AugmentConfig()):
-    """Random rotation / zoom / shift of one sample; returns (rgb, depth, rects, extra_maps)."""
+    """Random rotation / zoom / shift of one sample, then (cfg.photometric) `photometric`;
+    returns (rgb, depth, rects, extra_maps)."""
     M = random_transform(rng, np.shape(depth)[:2], cfg)
-    return apply_transform(M, rgb, depth, rects, extra_maps)
+    rgb, depth, rects, extra_maps = apply_transform(M, rgb, depth, rects, extra_maps)
+    if cfg.photometric:
+        rgb, depth = photometric(rng, rgb, depth, cfg)
+    return rgb, depth, rects, extra_maps

@@ -23,7 +23,7 @@ def _train(args) -> int:
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
                       max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                       height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
-                      doconv=False if args.no_doconv else None)
+                      doconv=False if args.no_doconv else None, photometric=not args.no_photometric)
     import shlex
 
     cmd = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
@@ -132,6 +132,8 @@ def register(subparsers) -> None:
     p.add_argument("--no-bf16", action="store_true", help="train in float32 instead of bf16 autocast")
     p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss")
     p.add_argument("--no-doconv", action="store_true", help="train FSG with plain convolutions (A/B of DO-Conv)")
+    p.add_argument("--no-photometric", action="store_true",
+                   help="geometric augmentation only (no colour, light, noise or depth disturbance)")
     p.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant",
                    help="cosine: anneal the learning rate to 5%% of --lr over --epochs")
     p.add_argument("--height-nll-weight", type=float, default=1.0,

@@ -1,7 +1,8 @@
 """Training loop: MSE per output map, Adam, batch 32, 90/10 split, bf16 autocast on the CPU.
 
 Samples (fsg.train.datasets.GraspSample, pre-processed crops held in memory) are augmented
-online (fsg.train.augment), labels painted from the transformed rectangles (fsg.train.labels)
+online (fsg.train.augment: geometry, then colour, light, noise and depth disturbances unless
+`photometric` is off), labels painted from the transformed rectangles (fsg.train.labels)
 and normalised with the service's fsg.preprocess.normalise_input using the model card's input
 spec. To save CPU time, training steps see a random `train_crop` x `train_crop` window (default
 160 px, around a random grasp) of the normalised 300 x 300 input; the network is fully
@@ -40,7 +41,7 @@ import torch
 from fsg.model import HEIGHT_SCALE_M, LOGVAR_MAX, LOGVAR_MIN, SPECS, WIDTH_SCALE_PX, build_model
 from fsg.preprocess import normalise_input
 
-from .augment import augment
+from .augment import AugmentConfig, augment
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
 
@@ -89,6 +90,7 @@ class TrainConfig:
     threads: int = 2
     bf16: bool = True
     augment: bool = True
+    photometric: bool = True  # colour / light / noise / depth-disturbance step of the augmentation
     max_minutes: float | None = None
     width_scale_px: float = WIDTH_SCALE_PX
     height_scale_m: float = HEIGHT_SCALE_M
@@ -115,7 +117,8 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     rgb, depth, rects = s.rgb, s.depth, s.rects
     extra = [s.height_map_m] if s.height_map_m is not None else []
     if rng is not None and cfg.augment:
-        rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra)
+        rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra,
+                                           AugmentConfig(photometric=cfg.photometric))
     maps = paint_labels(rects, depth.shape, heights_m=s.heights_m,
                         height_map_m=extra[0] if (extra and s.heights_m is None) else None,
                         width_scale_px=cfg.width_scale_px, height_scale_m=cfg.height_scale_m)
