@@ -23,67 +23,28 @@ import glob
 import logging
 import math
 import os
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from fsg.geometry import CameraIntrinsics, GraspRectangle
-from fsg.preprocess import Roi, preprocess_view
-from fsg.view import DEFAULT_GROUND_RESOLUTION_M, NetworkView, crop_view
+from fsg.geometry import GraspRectangle
+from fsg.preprocess import Roi
+from fsg.view import DEFAULT_GROUND_RESOLUTION_M
+
+from .samples import (  # noqa: F401 - the sample type and its makers, read from here too
+    CROP_SIZE,
+    CROP_X0,
+    CROP_Y0,
+    SIM_ROI,
+    GraspSample,
+    sample_from_frame,
+    sample_from_view,
+    shift_rects,
+)
 
 log = logging.getLogger(__name__)
-CROP_X0, CROP_Y0, CROP_SIZE = 170, 90, 300
-SIM_ROI = Roi(CROP_X0, CROP_Y0, CROP_SIZE)
-
-
-@dataclass
-class GraspSample:
-    """One training / test example in the 300 x 300 crop frame.
-
-    rgb: (300, 300, 3) uint8 or None; depth: (300, 300) float32 metres, filtered + inpainted;
-    rects: grasp rectangles (crop pixels); heights_m: object height above the table at each
-    rectangle (metres) or None; categories: per rectangle, the object's categories;
-    height_map_m: optional (300, 300) true height map (metres above the table).
-    """
-
-    rgb: np.ndarray | None
-    depth: np.ndarray
-    rects: list[GraspRectangle]
-    heights_m: list[float] | None = None
-    categories: list[tuple[str, ...]] = field(default_factory=list)
-    object_ids: list[int] = field(default_factory=list)
-    height_map_m: np.ndarray | None = None
-    scene_id: str = ""
-    intrinsics: CameraIntrinsics | None = None  # of the network view (None: D435 crop at 170, 90)
-
-
-def shift_rects(rects: Iterable[GraspRectangle], dx: float, dy: float, scale: float = 1.0) -> list[GraspRectangle]:
-    """Rectangles moved by (-dx, -dy) (into a crop at (dx, dy)) and then scaled by `scale`."""
-    return [GraspRectangle((r.points - np.array([dx, dy])) * scale) for r in rects]
-
-
-def sample_from_view(rgb: np.ndarray | None, depth_m: np.ndarray, rects_full: list[GraspRectangle],
-                     view: NetworkView, **kw) -> GraspSample:
-    """Full-frame RGB-D + rectangles (full-image pixels) -> a GraspSample in the network view
-    (fsg.view: a plain crop or the metric, rectified view), pre-processed as the service does."""
-    pre = preprocess_view(rgb, depth_m, view, spec={"channels": ["depth"]})
-    rgb_v = None if rgb is None else np.ascontiguousarray(pre.rgb_crop)
-    rects = [GraspRectangle(p) for p in view.rects_to_view(np.array([r.points for r in rects_full]))] \
-        if rects_full else []
-    return GraspSample(rgb_v, pre.depth_filled.astype(np.float32), rects, intrinsics=view.intrinsics, **kw)
-
-
-def sample_from_frame(rgb: np.ndarray | None, depth_m: np.ndarray, rects_full: list[GraspRectangle],
-                      roi: Roi = SIM_ROI, intrinsics: CameraIntrinsics | None = None, **kw) -> GraspSample:
-    """Full-frame RGB-D + rectangles (full-image pixels) -> a GraspSample in the plain crop `roi`."""
-    from fsg.geometry import D435_640x480
-
-    h, w = np.asarray(depth_m).shape[:2]
-    k = intrinsics or CameraIntrinsics(D435_640x480.fx, D435_640x480.fy, D435_640x480.cx, D435_640x480.cy, w, h)
-    return sample_from_view(rgb, depth_m, rects_full, crop_view(k, roi.x0, roi.y0, roi.size), **kw)
 
 
 # ----------------------------------------------------------------------------- synthetic (fsg.sim)
@@ -92,9 +53,9 @@ def iter_synthetic(data_dir: str | Path, limit: int | None = None,
                    resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> Iterator[GraspSample]:
     """Samples of a dataset written by `fsg data generate` (read with fsg.sim.dataset) in the
     metric view at resolution_m (m/px; None: the plain centred crop)."""
-    from . import sim_adapter
+    from . import sim_samples
 
-    yield from sim_adapter.iter_samples(data_dir, limit, resolution_m)
+    yield from sim_samples.iter_samples(data_dir, limit, resolution_m)
 
 
 # ----------------------------------------------------------------------------- Cornell

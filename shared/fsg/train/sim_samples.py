@@ -18,7 +18,7 @@ import numpy as np
 from fsg.geometry import GraspRectangle
 from fsg.view import DEFAULT_GROUND_RESOLUTION_M, network_view
 
-from .datasets import GraspSample, sample_from_view
+from .samples import GraspSample, sample_from_view
 
 
 def scene_to_sample(scene: dict, resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> GraspSample:

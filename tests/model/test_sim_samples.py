@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from fsg.geometry import GraspRectangle
-from fsg.train.sim_adapter import scene_to_sample
+from fsg.train.sim_samples import scene_to_sample
 
 
 def test_scene_to_sample_crops_and_carries_labels():
