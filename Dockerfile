@@ -20,6 +20,7 @@ WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY shared ./shared
 COPY services ./services
+COPY tools ./tools
 COPY scripts/install_runtime.sh ./scripts/install_runtime.sh
 RUN PIP="/opt/venv/bin/python -m pip" bash scripts/install_runtime.sh
 

@@ -31,14 +31,17 @@ venv: $(STAMP)
 run: $(STAMP)
 	$(PY) -m fsg.cli demo --cell $(CELL) --port $(PORT) --objects $(OBJECTS) --model $(MODEL) $(if $(GUI),--gui,)
 
+# the layer contracts first (pyproject.toml [tool.importlinter], docs/architecture.md), then the suite
 test: $(STAMP)
+	$(VENV)/bin/lint-imports --no-cache
 	$(PYTEST) -q -x --durations=15
 
 test-slow: $(STAMP)
 	$(PYTEST) -q -m slow
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check shared services tests
+	$(VENV)/bin/ruff check shared services tools tests
+	$(VENV)/bin/lint-imports --no-cache
 
 bench: $(STAMP)
 	# a small unseen-object test split for the int8 accuracy check (seeded, resumable)

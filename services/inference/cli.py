@@ -1,5 +1,5 @@
-"""`fsg serve`: the inference service under uvicorn. (`fsg bench serve` lives in fsg.bench.cli and
-calls fsg_inference.bench.main.) Settings come from the environment (FSG_*, see settings.py);
+"""`fsg serve`: the inference service under uvicorn. (`fsg bench serve`, the service's latency
+benchmark, is a tool: fsg_tools.bench.serve_bench.) Settings come from the environment (FSG_*, see settings.py);
 the flags below override them."""
 
 from __future__ import annotations

@@ -4,6 +4,9 @@ Each area registers its own sub-commands from a small module exposing
 ``register(subparsers)``; heavy imports (torch, pybullet, onnxruntime) happen inside the
 handlers, so `fsg --help` works in a runtime-only environment. A module that cannot be
 imported (its extra is not installed) simply contributes no commands.
+
+The areas are named here by module name and imported at run time: the command line is the
+composition root of the cell (docs/architecture.md), and the core imports no service or tool.
 """
 
 from __future__ import annotations
@@ -19,8 +22,8 @@ COMMAND_MODULES = [
     "fsg.train.cli",  # fsg train / eval / export
     "fsg_inference.cli",  # fsg serve
     "fsg_executor.cli",  # fsg executor run / fsg status
-    "fsg.bench.cli",  # fsg bench ...
-    "fsg.cell",  # fsg demo / fsg cell (make run)
+    "fsg_tools.bench.cli",  # fsg bench ...
+    "fsg_tools.demo",  # fsg demo / fsg cell (make run)
 ]
 
 

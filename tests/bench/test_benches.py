@@ -5,8 +5,9 @@ import json
 import shutil
 
 import pytest
-from fsg.bench import grasp_bench, height_bench, model_bench
-from fsg.bench.cell import SimCell
+from fsg.bench import model_bench
+from fsg_tools.bench import grasp_bench, height_bench
+from fsg_tools.sim_cell import SimCell
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +46,8 @@ def test_height_bench_per_object(cell, tmp_path):
 
 def test_trials_repeat_for_a_seed(cell):
     """Same seed, same scene: the dropped object lands at the same pose."""
-    from fsg.bench.trials import make_trials
     from fsg.sim.objects import object_library
+    from fsg_tools.bench.trials import make_trials
 
     specs = object_library("test")
     t = make_trials(specs, 1, seed=9, objects=["box"])[0]
@@ -123,7 +124,7 @@ class _Borrowed:
 
 def test_clutter_rounds_clear_the_table_or_stop(cell, tmp_path):
     """Clutter mode: N objects at once, attempts until the table is clear / K failures in a row."""
-    from fsg.bench import clutter
+    from fsg_tools.bench import clutter
 
     data = clutter.run(["fsg"], objects=3, rounds=1, seed=2, max_failures=2, out_dir=str(tmp_path),
                        json_path=str(tmp_path / "c.json"), cell_factory=lambda sensor: _Borrowed(cell))
@@ -141,7 +142,7 @@ def test_clutter_rounds_clear_the_table_or_stop(cell, tmp_path):
 
 
 def test_clutter_rounds_repeat_for_a_seed():
-    from fsg.bench.clutter import make_rounds
+    from fsg_tools.bench.clutter import make_rounds
 
     assert make_rounds(24, 5, 3, seed=1) == make_rounds(24, 5, 3, seed=1)
     assert make_rounds(24, 5, 3, seed=1) != make_rounds(24, 5, 3, seed=2)
@@ -222,7 +223,7 @@ def test_grasp_bench_on_the_stereo_sensor(random_models, tmp_path):
 
 
 def test_only_an_ideal_sensor_method_keeps_its_sensor():
-    from fsg.bench.grasp_bench import ABLATIONS, METHODS, on_sensor
+    from fsg_tools.bench.grasp_bench import ABLATIONS, METHODS, on_sensor
 
     assert on_sensor(METHODS["fsg"], "stereo").sensor == "stereo"
     assert on_sensor(ABLATIONS["fsg-ideal-sensor"], "stereo") == ABLATIONS["fsg-ideal-sensor"]
@@ -234,9 +235,9 @@ def test_only_an_ideal_sensor_method_keeps_its_sensor():
 def test_grasp_bench_random_world_same_draw_for_every_method(cell, tmp_path):
     """`--world random`: each trial's draw comes from its seed, is recorded, and is the same for every
     method; the world is back at the layout afterwards."""
-    from fsg.bench.trials import make_trials
     from fsg.sim.objects import object_library
     from fsg.sim.scene import default_camera
+    from fsg_tools.bench.trials import make_trials
 
     data = grasp_bench.run(["fsg", "ggcnn2-depth"], trials_per_object=1, seed=2, objects=["box"],
                            out_dir=str(tmp_path), json_path=str(tmp_path / "r.json"),
@@ -259,8 +260,8 @@ def test_random_world_frame_renders_the_true_camera_and_sends_the_recorded_one(c
     recorded extrinsic and table plane (the draw's calibration error); an ideal-sensor method gets true
     depth in the same world; the layout is restored."""
     import numpy as np
-    from fsg.bench.cell import capture_known
     from fsg.sim.randomise import camera_pose, recorded_extrinsic, recorded_plane
+    from fsg_tools.sim_cell import capture_known
 
     draw = grasp_bench.world_draw((0, 1, 2), "stereo")
     T_true = camera_pose(draw.height_m, draw.tilt_deg, draw.tilt_azimuth_deg, draw.roll_deg, draw.aim_xy_m)
@@ -280,7 +281,7 @@ def test_random_world_frame_renders_the_true_camera_and_sends_the_recorded_one(c
 
 
 def test_clutter_round_in_the_random_world_keeps_its_draw(cell, tmp_path):
-    from fsg.bench import clutter
+    from fsg_tools.bench import clutter
 
     data = clutter.run(["fsg"], objects=2, rounds=1, seed=3, max_failures=1, out_dir=str(tmp_path),
                        json_path=str(tmp_path / "c.json"), cell_factory=lambda sensor: _Borrowed(cell),

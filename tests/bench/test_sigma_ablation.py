@@ -1,8 +1,8 @@
 """The height-sigma ablation of `fsg bench grasp`: plans with and without the answer's sigma_m."""
 
-from fsg.bench import grasp_bench
-from fsg.bench.grasp_bench import ABLATIONS, METHODS, MethodCells, plan_from_grasp, without_sigma
 from fsg.cli import main
+from fsg_tools.bench import grasp_bench
+from fsg_tools.bench.grasp_bench import ABLATIONS, METHODS, MethodCells, plan_from_grasp, without_sigma
 
 TOP = {"quality": 0.9, "world": {"x": 0.01, "y": -0.02, "z": 0.04, "yaw_rad": 0.3, "width_m": 0.05},
        "height": {"predicted_m": 0.05, "measured_m": 0.04, "sigma_m": 0.006}}

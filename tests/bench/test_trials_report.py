@@ -5,9 +5,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from fsg.bench.grasp_bench import contact_sheet, plot, table_categories, table_one
 from fsg.bench.report import markdown_table, write_json
-from fsg.bench.trials import make_trials, summarise
+from fsg_tools.bench.grasp_bench import contact_sheet, plot, table_categories, table_one
+from fsg_tools.bench.trials import make_trials, summarise
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ def test_markdown_and_json(tmp_path):
 
 
 def test_merge_refuses_different_seeds_and_combines_methods(tmp_path):
-    from fsg.bench.grasp_bench import merge
+    from fsg_tools.bench.grasp_bench import merge
 
     def run(seed, method):
         p = tmp_path / f"{method}-{seed}.json"

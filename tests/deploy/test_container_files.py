@@ -206,7 +206,7 @@ def test_demo_service_runs_the_demo_against_the_running_cell():
     cmd = compose["services"]["demo"]["command"]
     assert cmd == ["fsg", "demo", "--url", "http://inference:8000", "--mode", "client", "--connect",
                    "tcp/zenoh:7447", "--cell", "cell1", "--objects", "3", "--exit"]
-    fsg_args(cmd)  # `fsg demo` is registered by fsg.cell
+    fsg_args(cmd)  # `fsg demo` is registered by fsg_tools.demo
     assert compose["services"]["demo"]["healthcheck"] == {"disable": True}
 
 

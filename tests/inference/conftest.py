@@ -7,15 +7,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import threading
-import time
 from pathlib import Path
 
 import cv2
 import httpx
 import numpy as np
 import pytest
-from fsg.net import free_port
+from fsg.net import free_port  # noqa: F401 - the tests take it from here
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -54,38 +52,12 @@ def models_dir(tmp_path_factory) -> Path:
     return d
 
 
-class Server:
-    """The real app under uvicorn in a thread, on 127.0.0.1:<free port>."""
+def Server(settings):
+    """The real app under uvicorn in a thread, on 127.0.0.1:<free port> (fsg_inference.server_thread)."""
+    from fsg_inference.app import create_app
+    from fsg_inference.server_thread import ServerThread
 
-    def __init__(self, settings):
-        import uvicorn
-        from fsg_inference.app import create_app
-
-        self.app = create_app(settings)
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        cfg = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning", lifespan="on",
-                             timeout_graceful_shutdown=5)
-        self.server = uvicorn.Server(cfg)
-        self.thread = threading.Thread(target=self.server.run, name=f"uvicorn-{self.port}", daemon=True)
-
-    def start(self, wait_ready: bool = True, timeout: float = 60.0) -> Server:
-        self.thread.start()
-        t0 = time.time()
-        while not self.server.started:
-            if time.time() - t0 > timeout or not self.thread.is_alive():
-                raise RuntimeError("uvicorn did not start")
-            time.sleep(0.02)
-        if wait_ready:
-            while httpx.get(self.url + "/readyz", timeout=5).status_code != 200:
-                if time.time() - t0 > timeout:
-                    raise RuntimeError(f"not ready: {httpx.get(self.url + '/readyz').text}")
-                time.sleep(0.05)
-        return self
-
-    def stop(self) -> None:
-        self.server.should_exit = True
-        self.thread.join(timeout=20)
+    return ServerThread(create_app(settings))
 
 
 @pytest.fixture(scope="session")
@@ -93,13 +65,13 @@ def make_server(models_dir):
     """make_server(**settings) -> a started Server (stopped at the end of the session)."""
     from fsg_inference.settings import Settings
 
-    started: list[Server] = []
+    started: list = []
 
     def make(wait_ready: bool = True, **overrides) -> Server:
         kw = dict(models_dir=models_dir, intra_op_threads=1, warmup_runs=1, execute_enabled=False,
                   log_level="WARNING")
         kw.update(overrides)
-        srv = Server(Settings(**kw)).start(wait_ready=wait_ready)
+        srv = Server(Settings(**kw)).start(wait_ready=wait_ready, timeout=60.0)
         started.append(srv)
         return srv
 
@@ -109,7 +81,7 @@ def make_server(models_dir):
 
 
 @pytest.fixture(scope="session")
-def server(make_server) -> Server:
+def server(make_server):
     return make_server()
 
 

@@ -36,7 +36,7 @@ def test_fsg_serve_process(models_dir, scene):
 
 
 def test_bench_serve_small(models_dir, tmp_path):
-    from fsg_inference import bench
+    from fsg_tools.bench import serve_bench as bench
 
     out = tmp_path / "serve.json"
     res = bench.run(models_dir, "ggcnn2-depth", requests=6, seed=1, concurrencies=(1, 2), threads=1,

@@ -11,8 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from fsg.bench.report import markdown_table, write_json
 
-from .report import markdown_table, write_json
 from .trials import make_trials
 
 
@@ -27,10 +27,10 @@ def true_height_at(frame, x: float, y: float, r: int = 2) -> float:
 def run(trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
         model: str = "fsg", cell=None) -> dict:
+    from fsg.sim.objects import object_library
     from tqdm import tqdm
 
-    from ..sim.objects import object_library
-    from .cell import SimCell
+    from ..sim_cell import SimCell
 
     specs = object_library("test")
     trials = make_trials(specs, trials_per_object, seed, objects)

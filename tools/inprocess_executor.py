@@ -13,11 +13,10 @@ import tempfile
 from pathlib import Path
 
 from fsg.net import free_port
-
-from .adapters.sim import SimAdapter
-from .client import ExecutorClient
-from .config import ExecutorConfig, ZenohSettings
-from .worker import Worker
+from fsg_executor.adapters.sim import SimAdapter
+from fsg_executor.client import ExecutorClient
+from fsg_executor.config import ExecutorConfig, ZenohSettings
+from fsg_executor.worker import Worker
 
 
 class InProcessExecutor:

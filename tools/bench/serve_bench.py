@@ -279,7 +279,7 @@ def format_table(r: dict) -> str:
 def main(json_path: str | None = None, seed: int = 0, requests: int = 200, models_dir: str = "models",
          model: str = "fsg", threads: int = 0, workers: int = 1, url: str | None = None,
          concurrencies=(1, 2, 4, 8), provider: str = "auto", precision: str = "auto") -> int:
-    """Entry point of `fsg bench serve` (fsg.bench.cli); returns 0."""
+    """Entry point of `fsg bench serve` (fsg_tools.bench.cli); returns 0."""
     run(models_dir, model, requests, seed, tuple(concurrencies), threads, workers, url, json_path,
         provider=provider, precision=precision)
     return 0

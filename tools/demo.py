@@ -54,9 +54,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from fsg.net import wait_http
     from fsg_executor.client import ExecutorClient
-
-    from .net import wait_http
 
     if args.rounds is not None:  # the option of the first `fsg cell`
         args.objects = args.rounds
@@ -207,8 +206,8 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
     """Drop `args.objects` objects, then pick until the table is clear or `max_failures` in a row."""
     import logging
 
-    from .geometry import PinholeCamera, TablePlane
-    from .grasp_client import GraspClient
+    from fsg.geometry import PinholeCamera, TablePlane
+    from fsg.grasp_client import GraspClient
 
     logging.getLogger("httpx").setLevel(logging.WARNING)
     n = max(0, int(args.objects))

@@ -6,7 +6,7 @@ attempts were made: capture, POST /grasp (the method's model, top grasp), plan o
 on the UR5. An attempt succeeds when the executor reports success and the object it judged lies
 in the basket. Figures per method: clearance rate (objects in the basket / objects dropped, over
 all rounds), grasp success rate (successes / attempts), both by round too. Same seed, same rounds
-for every method. `sensor` / world "random" as in fsg.bench.grasp_bench: the draw of a round
+for every method. `sensor` / world "random" as in fsg_tools.bench.grasp_bench: the draw of a round
 (seeded by the round) holds for all its attempts, as a cell's camera does not move between picks.
 """
 
@@ -15,10 +15,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from fsg.bench.report import markdown_table, write_json
 
-from .cell import capture_known
+from ..sim_cell import capture_known
 from .grasp_bench import Method, MethodCells, bench_setup, plan_from_grasp, setup_title, world_draw
-from .report import markdown_table, write_json
 
 
 def make_rounds(n_specs: int, objects: int, rounds: int, seed: int) -> list[tuple[list[int], tuple[int, ...]]]:
@@ -35,7 +35,7 @@ def make_rounds(n_specs: int, objects: int, rounds: int, seed: int) -> list[tupl
 def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, timeout_s: float = 120.0,
                 draw=None) -> dict:
     """One round on a `SimCell`: drop `specs`, pick until clear / K failures in a row / 2N + K attempts;
-    draw: the round's random world (fsg.bench.grasp_bench.world_draw), else the layout's camera."""
+    draw: the round's random world (fsg_tools.bench.grasp_bench.world_draw), else the layout's camera."""
     world = cell.world
     with cell.scene():
         world.remove_all()
@@ -87,10 +87,9 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
         cell_factory=None, height_sigma: bool = True, sensor: str | None = None, world: str = "fixed") -> dict:
     """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON
     (height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
-    harder worlds, fsg.bench.grasp_bench.bench_setup)."""
+    harder worlds, fsg_tools.bench.grasp_bench.bench_setup)."""
+    from fsg.sim.objects import object_library
     from tqdm import tqdm
-
-    from ..sim.objects import object_library
 
     world, sensor_used = bench_setup(world, sensor)
     specs = object_library("test")

@@ -6,35 +6,7 @@ plans and follows their status. Nothing is mocked; only the process boundary is 
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
-
-from ..net import free_port, wait_http
-
-
-class ServiceThread:
-    """The FastAPI app of fsg_inference under a real uvicorn server in a background thread."""
-
-    def __init__(self, settings, host: str = "127.0.0.1", port: int | None = None):
-        import uvicorn
-        from fsg_inference.app import create_app
-
-        self.port = port or free_port()
-        self.url = f"http://{host}:{self.port}"
-        config = uvicorn.Config(create_app(settings), host=host, port=self.port, log_level="warning",
-                                lifespan="on")
-        self.server = uvicorn.Server(config)
-        self.thread = threading.Thread(target=self.server.run, name="fsg-service", daemon=True)
-        self.thread.start()
-        self._wait_ready()
-
-    def _wait_ready(self, timeout: float = 120.0) -> None:
-        wait_http(self.url + "/readyz", timeout)
-
-    def close(self) -> None:
-        self.server.should_exit = True
-        self.thread.join(timeout=10)
 
 
 class SimCell:
@@ -42,20 +14,21 @@ class SimCell:
 
     def __init__(self, sensor: str = "fuzzy", seed: int = 0, models_dir: str = "models",
                  executor: bool = True, cell: str = "bench", threads: int = 1):
+        from fsg.grasp_client import GraspClient
+        from fsg.sim.scene import SimWorld
+        from fsg_inference.app import create_app
+        from fsg_inference.server_thread import ServerThread
         from fsg_inference.settings import Settings
-
-        from ..grasp_client import GraspClient
-        from ..sim.scene import SimWorld
 
         self.cell = cell
         self.world = SimWorld(seed=seed, sensor=sensor)
         settings = Settings(models_dir=models_dir, execute_enabled=False, intra_op_threads=threads,
                             log_json=False, log_level="WARNING", cell=cell)
-        self.service = ServiceThread(settings)
+        self.service = ServerThread(create_app(settings)).start()
         self.grasp_client = GraspClient(self.service.url)
         self.executor = None
         if executor:
-            from fsg_executor.harness import InProcessExecutor
+            from .inprocess_executor import InProcessExecutor
 
             self.executor = InProcessExecutor(self.world, cell=cell)
 
@@ -75,7 +48,7 @@ class SimCell:
         if self.executor is not None:
             self.executor.close()
         self.grasp_client.close()
-        self.service.close()
+        self.service.stop(timeout=10)
         self.world.close()
 
 
@@ -89,8 +62,8 @@ def capture_known(world, rng: np.random.Generator, draw=None, sensor: str | None
     camera, light, table colour and sensor are restored afterwards. sensor "ideal": true depth
     (same RGB) whatever the draw's sensor. Returns (SimFrame, PinholeCamera with T_world_camera in
     metres, TablePlane in the camera frame)."""
-    from ..geometry import PinholeCamera
-    from ..sim.randomise import recorded_extrinsic, recorded_plane
+    from fsg.geometry import PinholeCamera
+    from fsg.sim.randomise import recorded_extrinsic, recorded_plane
 
     if draw is None:
         frame = world.capture(rng)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..ort_session import add_runtime_args
+from fsg.ort_session import add_runtime_args
 
 FULL = {"trials": 5, "height_trials": 5, "model_repeats": 50, "serve_requests": 200, "clutter_objects": 5,
         "clutter_rounds": 10}
@@ -112,7 +112,7 @@ def _grasp(args) -> int:
         return 2
     specs = None
     if getattr(args, "objects_file", None):
-        from ..sim.user_objects import ObjectsFileError, load_objects_file
+        from fsg.sim.user_objects import ObjectsFileError, load_objects_file
 
         if getattr(args, "clutter", 0):
             print("error: --objects-file runs isolated objects only, not --clutter", file=sys.stderr)
@@ -149,7 +149,7 @@ def _height(args) -> int:
 
 
 def _model(args) -> int:
-    from . import model_bench
+    from fsg.bench import model_bench
 
     names = args.names or ["fsg", "ggcnn2-rgbd", "ggcnn2-depth"]
     model_bench.run(names, args.models, args.data, args.threads, args.repeats, seed=args.seed,
@@ -161,7 +161,7 @@ def _model(args) -> int:
 
 
 def _serve(args) -> int:
-    from fsg_inference import bench as serve_bench
+    from . import serve_bench
 
     return int(serve_bench.main(json_path=args.json or str(Path(args.out) / "serve_bench.json"),
                                 seed=args.seed, requests=args.requests, models_dir=args.models,
@@ -172,7 +172,7 @@ def _serve(args) -> int:
 
 def _ood(out: Path, models_dir: str, scenes: int) -> None:
     """The out-of-distribution suite (fsg.train.ood) for every model: ood_bench.json and .md."""
-    from ..train.ood import evaluate_suites, format_suites, write_json
+    from fsg.train.ood import evaluate_suites, format_suites, write_json
 
     paths = [p for p in (Path(models_dir) / f"{n}.onnx" for n in ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")) if p.exists()]
     res = evaluate_suites(paths, scenes=scenes, suite_dir="data/ood", workers=2)
@@ -197,7 +197,7 @@ def _all(args) -> int:
     _ood(out, args.models, scenes=10 if args.reduced else 100)
     objects = None
     if args.reduced:
-        from ..sim.objects import object_library
+        from fsg.sim.objects import object_library
 
         objects = [s.shape_id for s in object_library("test")[:: max(1, 24 // cfg["objects"])]]
     _height(ns(trials=cfg["height_trials"], seed=args.seed, objects=objects, out=args.out,

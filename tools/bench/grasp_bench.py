@@ -24,10 +24,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from fsg.bench.report import markdown_table, write_json
+from fsg.schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
 
-from ..schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
-from .cell import capture_known
-from .report import markdown_table, write_json
+from ..sim_cell import capture_known
 from .trials import CATEGORY_ORDER, Trial, make_trials, summarise
 
 WORLDS = ("fixed", "random")
@@ -98,7 +98,7 @@ def setup_title(world: str, sensor: str) -> str:
 
 def world_draw(seed: tuple[int, ...], sensor: str):
     """The random world of one trial / round, from its seed alone (the same for every method)."""
-    from ..sim.randomise import draw_world
+    from fsg.sim.randomise import draw_world
 
     return draw_world(np.random.default_rng([*seed, 13]), sensor)
 
@@ -106,15 +106,16 @@ def world_draw(seed: tuple[int, ...], sensor: str):
 class MethodCells:
     """The cells of one benchmark run: a method (key of METHODS / ABLATIONS) gets the cell of its
     sensor model, made on first use by `factory(sensor)` and shared with the other methods on that
-    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg.bench.cell; "mix" builds a
+    sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg_tools.sim_cell; "mix" builds a
     fuzzy one, the draw sets the sensor per trial). height_sigma=False: every method ignores the
     height's sigma (`without_sigma`); sensor: every method's world sensor (`on_sensor`)."""
 
     def __init__(self, factory=None, seed: int = 0, models_dir: str = "models", height_sigma: bool = True,
                  sensor: str | None = None):
         if factory is None:
-            from ..sim.scene import SENSORS
-            from .cell import SimCell
+            from fsg.sim.scene import SENSORS
+
+            from ..sim_cell import SimCell
 
             def factory(sensor):
                 return SimCell(sensor=sensor if sensor in SENSORS else "fuzzy", seed=seed, models_dir=models_dir)
@@ -166,7 +167,7 @@ def grasp_on_object(frame, top: dict, body_id: int) -> bool:
 
 
 def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0, draw=None) -> dict:
-    """One trial on a `SimCell` (fsg.bench.cell): drop, capture, POST /grasp, plan, execute.
+    """One trial on a `SimCell` (fsg_tools.sim_cell): drop, capture, POST /grasp, plan, execute.
     draw: the trial's random world (`world_draw`), else the layout's camera."""
     world = cell.world
     with cell.scene():
@@ -247,8 +248,7 @@ def plot(results: dict[str, dict], path: Path, setup: str = "fixed world, fuzzy 
 def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items: int = 12) -> bool:
     """RGB crops of failed trials with the chosen grasp drawn (no video)."""
     import cv2
-
-    from ..geometry import GraspRectangle
+    from fsg.geometry import GraspRectangle
 
     tiles = []
     for r in failures[:max_items]:
@@ -282,9 +282,8 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
     """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials;
     height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
     harder worlds of the module docstring (`bench_setup`)."""
+    from fsg.sim.objects import object_library
     from tqdm import tqdm
-
-    from ..sim.objects import object_library
 
     world, sensor_used = bench_setup(world, sensor)
     specs = object_library("test") if specs is None else list(specs)  # e.g. fsg.sim.user_objects

@@ -1,0 +1,58 @@
+"""The layer contracts of pyproject.toml ([tool.importlinter], docs/architecture.md): they hold on
+the tree, and they fail on a temporary copy in which a core module imports a service."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
+# where each top-level package lives in the tree (pyproject.toml's package-dir)
+PACKAGES = {"fsg": "shared/fsg", "fsg_inference": "services/inference", "fsg_executor": "services/executor",
+            "fsg_tools": "tools"}
+
+
+def lint_imports(root: Path, src: Path) -> subprocess.CompletedProcess:
+    """`lint-imports` with the contracts of root/pyproject.toml on the packages under `src`."""
+    return subprocess.run([str(LINT_IMPORTS), "--no-cache", "--config", str(root / "pyproject.toml")],
+                          cwd=root, env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(src)},
+                          capture_output=True, text=True, timeout=120)
+
+
+def copy_tree(dst: Path) -> Path:
+    """The four packages laid out under dst/src by their import names, and pyproject.toml."""
+    src = dst / "src"
+    for name, rel in PACKAGES.items():
+        shutil.copytree(REPO / rel, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.md", "*.typed"))
+    shutil.copy(REPO / "pyproject.toml", dst / "pyproject.toml")
+    return src
+
+
+def test_contracts_hold_on_the_tree(tmp_path):
+    r = lint_imports(tmp_path, copy_tree(tmp_path))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 kept, 0 broken" in r.stdout
+
+
+def test_a_core_module_importing_a_service_breaks_both_contracts(tmp_path):
+    src = copy_tree(tmp_path)
+    geometry = src / "fsg" / "geometry.py"
+    geometry.write_text(geometry.read_text() + "\n\ndef _violation():\n    from fsg_executor import client  # noqa\n")
+    r = lint_imports(tmp_path, src)
+    assert r.returncode != 0, r.stdout
+    assert "one direction: core <- services <- tools BROKEN" in r.stdout
+    assert "fsg imports no service and no tool BROKEN" in r.stdout
+    assert "fsg.geometry -> fsg_executor.client" in r.stdout
+
+
+def test_a_service_importing_a_tool_breaks_the_layers(tmp_path):
+    src = copy_tree(tmp_path)
+    worker = src / "fsg_executor" / "journal.py"
+    worker.write_text(worker.read_text() + "\n\nimport fsg_tools.sim_cell  # noqa\n")
+    r = lint_imports(tmp_path, src)
+    assert r.returncode != 0, r.stdout
+    assert "one direction: core <- services <- tools BROKEN" in r.stdout
+    assert "fsg imports no service and no tool KEPT" in r.stdout
