@@ -21,18 +21,7 @@ from collections.abc import Callable
 
 from fsg import keys
 from fsg.schemas import ControlCommand, ExecutorState, GraspPlan, StatusEvent, dumps, loads
-
-
-def zenoh_config(mode: str = "peer", connect: list[str] | None = None, listen: list[str] | None = None,
-                 multicast_scouting: bool = False):
-    import zenoh
-    c = zenoh.Config()
-    c.insert_json5("mode", json.dumps(mode))
-    c.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
-    c.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
-    if mode == "peer":
-        c.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
-    return c
+from fsg.zenoh_config import zenoh_config
 
 
 class JobFollower:
@@ -122,7 +111,9 @@ class ExecutorClient:
         import zenoh
         self.cell = cell
         self._own = session is None
-        self.session = session or zenoh.open(zenoh_config(mode, connect, listen, multicast_scouting))
+        self.session = session or zenoh.open(zenoh_config(mode, list(connect or []),
+                                                          list(listen or []) if mode == "peer" else None,
+                                                          multicast_scouting))
 
     def close(self) -> None:
         if self._own and self.session is not None:
@@ -180,7 +171,7 @@ class ExecutorClient:
         out = []
         for r in self.session.liveliness().get(keys.executor_liveliness_all(self.cell), timeout=timeout):
             if r.ok is not None:
-                out.append(str(r.ok.key_expr).rsplit("/", 1)[-1])
+                out.append(keys.executor_id_from_liveliness_key(str(r.ok.key_expr)))
         return sorted(out)
 
     def wait_for_executor(self, executor_id: str | None = None, timeout: float = 30.0) -> str:
@@ -193,7 +184,7 @@ class ExecutorClient:
         raise TimeoutError(f"no executor {executor_id or ''} alive in cell {self.cell} after {timeout:.0f} s")
 
     def state(self, executor_id: str = "*", timeout: float = 2.0) -> list[ExecutorState]:
-        key = f"fsg/{self.cell}/executor/{executor_id}/state"
+        key = keys.executor_state_all(self.cell) if executor_id == "*" else keys.executor_state(self.cell, executor_id)
         return [loads(ExecutorState, p) for p in self._get(key, timeout)]
 
     def capture(self, camera_id: str, timeout: float = 20.0):
@@ -208,7 +199,7 @@ class ExecutorClient:
     def reset_scene(self, executor_id: str, families: list[str], seed: int = 0, split: str = "test",
                     timeout: float = 30.0) -> list[dict]:
         """Simulation: clear the executor's table and drop one object of each family."""
-        key = f"fsg/{self.cell}/executor/{executor_id}/sim/reset"
+        key = keys.sim_reset(self.cell, executor_id)
         body = json.dumps({"families": families, "seed": seed, "split": split}).encode()
         for r in self.session.get(key, payload=body, timeout=timeout):
             if r.ok is not None:

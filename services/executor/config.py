@@ -6,11 +6,11 @@ Units: metres, radians, seconds, world frame (README "Conventions": z up, table 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
 from fsg.primitives import HandConstants
+from fsg.zenoh_config import zenoh_config
 from pydantic import BaseModel, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -27,14 +27,9 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = False
 
     def to_zenoh_config(self):
-        import zenoh
-        c = zenoh.Config()
-        c.insert_json5("mode", json.dumps(self.mode))
-        c.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
-        if self.mode == "peer":
-            c.insert_json5("listen/endpoints", json.dumps(self.listen))
-        c.insert_json5("connect/endpoints", json.dumps(self.connect))
-        return c
+        """The zenoh.Config (fsg.zenoh_config): a client listens on nothing, a peer on `listen`."""
+        return zenoh_config(self.mode, self.connect, self.listen if self.mode == "peer" else None,
+                            self.multicast_scouting)
 
 
 class HandSettings(BaseModel):

@@ -134,7 +134,7 @@ class Worker:
 
     @staticmethod
     def sim_reset_key(cell: str, executor_id: str) -> str:
-        return keys.executor_state(cell, executor_id).rsplit("/", 1)[0] + "/sim/reset"
+        return keys.sim_reset(cell, executor_id)
 
     def request_stop(self) -> None:
         """Ask `run_forever` to return (safe from a signal handler)."""
@@ -540,7 +540,7 @@ def _raw_job_id(payload: bytes) -> str | None:
         return None
     if isinstance(jid, str):
         try:
-            keys._seg(jid, "job_id")
+            keys.segment(jid, "job_id")
             return jid if len(jid) <= 128 else None
         except ValueError:
             return None

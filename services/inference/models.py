@@ -10,7 +10,6 @@ fsg.ort_session (the card's `runtime.bf16_parity` keeps `auto` off bf16 for a mo
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import threading
@@ -19,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from fsg.digest import sha256_file
 from fsg.ort_session import card_bf16_parity, make_session
 
 log = logging.getLogger(__name__)
@@ -27,14 +27,6 @@ REQUIRED_OUTPUTS = ("quality", "cos2", "sin2", "width")
 
 class ModelLoadError(RuntimeError):
     pass
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass

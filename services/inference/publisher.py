@@ -2,29 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 
 from fsg import keys
 from fsg.schemas import GraspPlan, dumps
+from fsg.zenoh_config import zenoh_config
 
 log = logging.getLogger(__name__)
-
-
-def zenoh_config(mode: str = "peer", connect: list[str] | None = None, listen: list[str] | None = None,
-                 multicast_scouting: bool = False):
-    """A zenoh.Config: `mode` peer/client, endpoints like tcp/127.0.0.1:7447."""
-    import zenoh
-
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
-    return conf
 
 
 class PlanPublisher:
@@ -44,7 +29,8 @@ class PlanPublisher:
         import zenoh
 
         try:
-            self._session = zenoh.open(zenoh_config(*self._conf))
+            mode, connect, listen, scouting = self._conf  # empty endpoint lists: Zenoh's defaults
+            self._session = zenoh.open(zenoh_config(mode, connect or None, listen or None, scouting))
             self._pub = self._session.declare_publisher(self.key)
             self.error = None
             log.info("zenoh session open", extra={"key": self.key})

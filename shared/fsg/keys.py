@@ -12,49 +12,69 @@ DEFAULT_CELL = "cell1"
 _SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
-def _seg(value: str, what: str) -> str:
+def segment(value: str, what: str) -> str:
+    """`value` if it can stand as one key segment (letters, digits, _ . -), else ValueError naming `what`."""
     if not isinstance(value, str) or not _SEGMENT.match(value):
         raise ValueError(f"{what} {value!r} is not a valid key segment (letters, digits, _ . - only)")
     return value
 
 
+
 def plans(cell: str = DEFAULT_CELL) -> str:
     """Grasp plans (GraspPlan JSON), put by the service or cell software."""
-    return f"fsg/{_seg(cell, 'cell')}/plans"
+    return f"fsg/{segment(cell, 'cell')}/plans"
 
 
 def status(cell: str, job_id: str) -> str:
     """Status events (StatusEvent JSON) of one job, ordered, the last one final."""
-    return f"fsg/{_seg(cell, 'cell')}/status/{_seg(job_id, 'job_id')}"
+    return f"fsg/{segment(cell, 'cell')}/status/{segment(job_id, 'job_id')}"
 
 
 def status_all(cell: str = DEFAULT_CELL) -> str:
     """Wildcard over the status of every job of the cell."""
-    return f"fsg/{_seg(cell, 'cell')}/status/*"
+    return f"fsg/{segment(cell, 'cell')}/status/*"
 
 
 def control(cell: str = DEFAULT_CELL) -> str:
     """Cancel / stop commands (ControlCommand JSON)."""
-    return f"fsg/{_seg(cell, 'cell')}/control"
+    return f"fsg/{segment(cell, 'cell')}/control"
 
 
 def executor_liveliness(cell: str, executor_id: str) -> str:
     """Liveliness token: the executor is up."""
-    return f"fsg/{_seg(cell, 'cell')}/executor/{_seg(executor_id, 'executor_id')}"
+    return f"fsg/{segment(cell, 'cell')}/executor/{segment(executor_id, 'executor_id')}"
 
 
 def executor_liveliness_all(cell: str = DEFAULT_CELL) -> str:
-    return f"fsg/{_seg(cell, 'cell')}/executor/*"
+    return f"fsg/{segment(cell, 'cell')}/executor/*"
 
 
 def executor_state(cell: str, executor_id: str) -> str:
     """Queryable: ExecutorState JSON."""
-    return f"fsg/{_seg(cell, 'cell')}/executor/{_seg(executor_id, 'executor_id')}/state"
+    return f"{executor_liveliness(cell, executor_id)}/state"
+
+
+def executor_state_all(cell: str = DEFAULT_CELL) -> str:
+    """Wildcard over the state queryables of every executor of the cell."""
+    return f"{executor_liveliness_all(cell)}/state"
+
+
+def sim_reset(cell: str, executor_id: str) -> str:
+    """Queryable of a simulated executor: {"families": [...], "seed": n} clears the table, drops objects."""
+    return f"{executor_liveliness(cell, executor_id)}/sim/reset"
 
 
 def camera_frame(cell: str, camera_id: str) -> str:
     """Queryable: one RGB-D frame in the binary layout of fsg.frames."""
-    return f"fsg/{_seg(cell, 'cell')}/camera/{_seg(camera_id, 'camera_id')}/frame"
+    return f"fsg/{segment(cell, 'cell')}/camera/{segment(camera_id, 'camera_id')}/frame"
+
+
+def executor_id_from_liveliness_key(key: str) -> str:
+    """The executor id of a `fsg/<cell>/executor/<executor_id>` liveliness key."""
+    parts = str(key).split("/")
+    if len(parts) != 4 or parts[0] != "fsg" or parts[2] != "executor":
+        raise ValueError(f"{key!r} is not an executor liveliness key")
+    return parts[3]
 
 
 def job_id_from_status_key(key: str) -> str:

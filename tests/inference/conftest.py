@@ -158,7 +158,7 @@ def scene():
 @contextlib.contextmanager
 def zenoh_peer(listen_port: int | None = None, connect_port: int | None = None):
     import zenoh
-    from fsg_inference.publisher import zenoh_config
+    from fsg.zenoh_config import zenoh_config
 
     conf = zenoh_config("peer", [f"tcp/127.0.0.1:{connect_port}"] if connect_port else None,
                         [f"tcp/127.0.0.1:{listen_port}"] if listen_port else None, False)

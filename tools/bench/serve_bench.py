@@ -71,7 +71,8 @@ def ensure_model(models_dir: Path, model: str, seed: int) -> tuple[Path, bool]:
     """(models dir holding <model>.onnx + card, random weights?)."""
     if (models_dir / f"{model}.onnx").exists() and (models_dir / f"{model}.json").exists():
         return models_dir, False
-    from fsg.model.export import export_random_model, sha256_file
+    from fsg.digest import sha256_file
+    from fsg.model.export import export_random_model
     from fsg.train.cards import base_card, write_card
 
     d = Path(tempfile.mkdtemp(prefix="fsg-bench-models-"))
