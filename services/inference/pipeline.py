@@ -20,12 +20,23 @@ import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
 from fsg.preprocess import PreprocessError, TemporalFilter, ensure_plane, normalise_input, view_depth
-from fsg.schemas import CameraInfo, FrameInfo, GraspPlan, PlanGrasp, PlanHeights, new_job_id
+from fsg.schemas import (
+    CameraInfo,
+    FrameInfo,
+    GraspPlan,
+    GraspResponse,
+    ModelIdentity,
+    PlanGrasp,
+    PlanHeights,
+    Timings,
+    new_job_id,
+)
 from fsg.view import NetworkView, ViewError, card_resolution, network_view
+from fsg.wire import finite_or_none, grasp_out
 
 from . import decode as dec
 from .errors import ApiError, bad_input
-from .models import LoadedModel
+from .model_registry import LoadedModel
 
 
 @dataclass
@@ -44,7 +55,7 @@ class GraspRequest:
 
 @dataclass
 class GraspResult:
-    body: dict  # GraspResponse-shaped dict
+    answer: GraspResponse  # the wire answer (fsg.schemas)
     plan: GraspPlan | None
     timings_ms: dict[str, float]
 
@@ -122,10 +133,6 @@ def _stream_plane(st: StreamState, cam: CameraInfo, depth: np.ndarray, k: Camera
     return plane
 
 
-def _num(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
 def _roi_dict(view: NetworkView, xy: tuple[int, int] | None) -> dict:
     """The answer's "roi": the requested (or centred) 300 px box's corner, its size, and for a metric
     view its ground resolution (m/px) and the source pixels of the view's four corners."""
@@ -139,20 +146,6 @@ def _roi_dict(view: NetworkView, xy: tuple[int, int] | None) -> dict:
             "corners_px": [[round(float(a), 2), round(float(b), 2)] for a, b in zip(u, v)]}
 
 
-def grasp_dict(g: RankedGrasp) -> dict:
-    p = g.grasp
-    w = g.world
-    return {
-        "rank": g.rank,
-        "quality": float(p.quality),
-        "pixel": {"x": float(p.x), "y": float(p.y), "angle_rad": float(p.angle), "width_px": float(p.width)},
-        "height": {"predicted_m": _num(g.h_pred), "measured_m": _num(g.h_meas), "sigma_m": _num(g.h_sigma)},
-        "primitive": {"id": int(g.primitive.primitive), "name": g.primitive.name,
-                      "close_height_m": float(g.primitive.close_height), "reason": g.primitive.reason},
-        "world": None if w is None else {"x": w.x, "y": w.y, "z": w.z, "yaw_rad": w.yaw, "width_m": w.width},
-    }
-
-
 def make_plan(g: RankedGrasp, cam: CameraInfo, k: CameraIntrinsics, cell: str, model: str,
               request_id: str) -> GraspPlan:
     """GraspPlan of a grasp with a world pose (needs camera.T_world_camera)."""
@@ -164,7 +157,8 @@ def make_plan(g: RankedGrasp, cam: CameraInfo, k: CameraIntrinsics, cell: str, m
     return GraspPlan(
         job_id=new_job_id(), cell=cell,
         grasp=PlanGrasp(x=w.x, y=w.y, z=w.z, yaw_rad=w.yaw, width_m=w.width, quality=float(g.grasp.quality)),
-        heights=PlanHeights(predicted_m=float(g.h_pred), measured_m=_num(g.h_meas), sigma_m=_num(g.h_sigma)),
+        heights=PlanHeights(predicted_m=float(g.h_pred), measured_m=finite_or_none(g.h_meas),
+                            sigma_m=finite_or_none(g.h_sigma)),
         frame=FrameInfo(table_z_m=table_z, T_world_camera=cam.T_world_camera),
         source=model, request_id=request_id)
 
@@ -226,7 +220,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
         ranked = rank_grasps(maps, view, filled, plane, T, top_k=req.top_k, postprocess=card.postprocess)
     except GeometryError as exc:
         raise bad_input(f"no usable grasp geometry: {exc}", "depth", "geometry") from None
-    grasps = [grasp_dict(g) for g in ranked]
+    grasps = [grasp_out(g) for g in ranked]
     if ranked:
         table_depth = ranked[0].table_depth_m
     else:
@@ -239,22 +233,15 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     if req.overlay:
         from .overlay import overlay_png_base64
 
-        overlay_b64 = overlay_png_base64(rgb, grasps, view)
+        overlay_b64 = overlay_png_base64(rgb, [g.model_dump() for g in grasps], view)
     t4 = time.perf_counter()
     timings = {"decode": (t1 - t0) * 1e3, "preprocess": (t2 - t1) * 1e3, "inference": (t3 - t2) * 1e3,
                "postprocess": (t4 - t3) * 1e3, "total": (t4 - t_start) * 1e3}
-    body = {
-        "schema_version": 1,
-        "request_id": request_id,
-        "model": {"name": card.name, "version": card.version, "sha256": card.sha256},
-        "table_depth_m": _num(table_depth),
-        "timings_ms": {k_: round(v, 3) for k_, v in timings.items()},
-        "grasps": grasps,
-        "job_id": plan.job_id if plan else None,
-        "overlay_png_base64": overlay_b64,
-        "roi": _roi_dict(view, xy),
-    }
-    return GraspResult(body, plan, timings)
+    answer = GraspResponse(
+        request_id=request_id, model=ModelIdentity(name=card.name, version=card.version, sha256=card.sha256),
+        table_depth_m=finite_or_none(table_depth), timings_ms=Timings(**{k_: round(v, 3) for k_, v in timings.items()}),
+        grasps=grasps, job_id=plan.job_id if plan else None, overlay_png_base64=overlay_b64, roi=_roi_dict(view, xy))
+    return GraspResult(answer, plan, timings)
 
 
 __all__ = ["GraspRequest", "GraspResult", "TemporalFilters", "run_grasp", "ApiError"]
