@@ -23,7 +23,6 @@ The frame's `T_world_camera` (camera-to-world 4x4, metres) is the calibration's 
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -44,20 +43,15 @@ def camera_liveliness(cell: str, camera_id: str) -> str:
 
 def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
                  multicast_scouting: bool = False):
-    """A zenoh.Config with the executor's options (`--mode`, `--listen`, `--connect`): endpoints like
-    tcp/127.0.0.1:7447; multicast scouting off unless asked. (Same settings as the executor's
-    builder; kept here so the core imports no service.)"""
-    import zenoh
+    """The node's zenoh.Config with the executor's options (`--mode`, `--listen`, `--connect`;
+    endpoints like tcp/127.0.0.1:7447), built by `fsg.zenoh_config`: the endpoints exactly as given
+    (a peer without --listen listens nowhere), multicast scouting off unless asked."""
+    from ..zenoh_config import zenoh_config as build
 
     if mode not in ("peer", "client"):
         raise CameraInputError(f"zenoh mode must be peer or client, got {mode!r}")
-    c = zenoh.Config()
-    c.insert_json5("mode", json.dumps(mode))
-    c.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
-    c.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
-    if mode == "peer":
-        c.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
-    return c
+    return build(mode, connect=list(connect or []), listen=list(listen or []) if mode == "peer" else None,
+                 multicast_scouting=multicast_scouting)
 
 
 class CameraNode:
