@@ -91,6 +91,7 @@ class CameraNode:
         self.queries = 0
         self.puts = 0
         self.error: str | None = None  # fatal error (the node stopped)
+        self.input_error = False  # ... caused by bad input (a recording, the configuration)
         self._lock = threading.Lock()
         self._latest: tuple[bytes, float] | None = None
         self._streaming = threading.Event()
@@ -188,7 +189,7 @@ class CameraNode:
         try:
             self._run()
         except CameraInputError as exc:
-            self.error = str(exc)
+            self.error, self.input_error = str(exc), True
             log.error("camera %s: stopped: %s", self.camera_id, exc)
         except Exception as exc:  # noqa: BLE001 - never die silently
             self.error = f"{type(exc).__name__}: {exc}"
