@@ -109,7 +109,6 @@ def build_adapter(cfg):
         from fsg.sim.user_objects import load_objects_file
 
         from .adapters.sim import SimAdapter
-        from .worker import reset_scene
         user = load_objects_file(cfg.sim.objects_file) if cfg.sim.objects_file else []
         client = None
         if cfg.sim.gui:
@@ -119,12 +118,11 @@ def build_adapter(cfg):
                 raise RuntimeError("sim.gui: cannot open the PyBullet GUI (no display?); run headless without --gui")
         world = SimWorld(seed=cfg.sim.seed, sensor=cfg.sim.sensor, client=client)
         adapter = SimAdapter(world, camera_id=cfg.sim.camera_id, realtime=cfg.sim.realtime or cfg.sim.gui,
-                             objects=user)
-        adapter._own_world = True
+                             objects=user, owns_world=True)
         families = [f for f in cfg.sim.scene.split(",") if f]
         if families:
             adapter.connect()
-            reset_scene(adapter, families, seed=cfg.sim.seed, split=cfg.sim.split)
+            adapter.reset_scene(families, seed=cfg.sim.seed, split=cfg.sim.split)
         return adapter
     from .adapters.ur_rtde import URRTDEAdapter, load_gripper_driver
     u = cfg.ur

@@ -14,7 +14,7 @@ from fsg.zenoh_config import zenoh_config
 from pydantic import BaseModel, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from .sequence import MotionConfig
+from .grasp_sequence import MotionConfig
 
 
 class ZenohSettings(BaseModel):

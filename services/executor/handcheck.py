@@ -62,7 +62,7 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
 
     from .adapters.base import AdapterError
     from .adapters.sim import SimAdapter
-    from .sequence import GraspFailed, GraspTarget, retreat, run_grasp
+    from .grasp_sequence import GraspFailed, GraspTarget, retreat, run_grasp
 
     if hand is None or motion is None:
         from .config import ExecutorConfig

@@ -215,6 +215,25 @@ def _select_uncertain(h_pred: float, h_meas: float | None, hand: HandConstants, 
         at_table)
 
 
+def plain_choice(z_above_table_m: float, hand: HandConstants = HandConstants()) -> PrimitiveChoice:
+    """The baselines' plain execution (no primitives): close `grip_depth` below the depth-derived
+    grasp height `z_above_table_m` (m above the table), never below z1; z1 where it is not finite."""
+    z = z_above_table_m
+    close = max(hand.z1, z - hand.grip_depth) if math.isfinite(z) else hand.z1
+    return PrimitiveChoice(Primitive.NORMAL, close, f"plain execution: close {close * 1000:.1f} mm above the table "
+                           "(depth-derived height)", False)
+
+
+def choose_primitive(h_pred: float, h_meas: float | None, hand: HandConstants = HandConstants(), *,
+                     use_primitives: bool = True, rule: str = "paper", h_sigma: float | None = None,
+                     z_above_table_m: float = math.nan) -> PrimitiveChoice:
+    """The one primitive choice of a grasp plan: `select_primitive` (Eq. 7) with the primitives, else
+    `plain_choice` at the depth-derived height. Heights in metres above the table."""
+    if not use_primitives:
+        return plain_choice(z_above_table_m, hand)
+    return select_primitive(h_pred, h_meas, hand, rule=rule, h_sigma=h_sigma)
+
+
 def z2_top(h_pred: float, h_meas: float | None, hand: HandConstants, rule: str = "paper") -> float:
     """Estimated height of the object's top at the grasp (m), by the chosen z2 rule."""
     if rule == "predicted" or h_meas is None:

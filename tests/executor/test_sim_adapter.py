@@ -96,7 +96,7 @@ def test_floating_hand_lifts_a_flat_object_with_primitive_1():
     from fsg.primitives import select_primitive
     from fsg.sim.scene import SimWorld
     from fsg_executor.adapters.sim import SimAdapter
-    from fsg_executor.sequence import GraspTarget, MotionConfig, run_grasp
+    from fsg_executor.grasp_sequence import GraspTarget, MotionConfig, run_grasp
     with SimWorld(seed=0, sensor="ideal") as w:
         spec = family_spec("coin")
         b = place(w, spec, 0.0, 0.0)
@@ -117,7 +117,7 @@ def test_scoop_nails_pick_thin_coins_off_the_table():
     from fsg.sim.scene import SimWorld
     from fsg.sim.soft_gripper import SoftGripperParams
     from fsg_executor.adapters.sim import SimAdapter
-    from fsg_executor.sequence import GraspTarget, MotionConfig, run_grasp
+    from fsg_executor.grasp_sequence import GraspTarget, MotionConfig, run_grasp
     P = SoftGripperParams()
     assert P.nail_angle > 0 and P.tip_inset() > P.nail_length * 0.5  # the nail tips lean inwards
     with SimWorld(seed=0, sensor="ideal") as w:
@@ -140,7 +140,7 @@ def _thin_object_trials(adapter, world, families, yaws=(0.0, 0.5)):
     import math
 
     from fsg.primitives import select_primitive
-    from fsg_executor.sequence import GraspFailed, GraspTarget, MotionConfig, run_grasp
+    from fsg_executor.grasp_sequence import GraspFailed, GraspTarget, MotionConfig, run_grasp
     out = {}
     for family in families:
         for yaw in yaws:
@@ -195,7 +195,7 @@ def test_primitive_1_closes_at_the_flat_pressure_primitive_2_at_the_normal_one()
     from fsg.sim.scene import SimWorld
     from fsg_executor.adapters.sim import SimAdapter
     from fsg_executor.config import ExecutorConfig
-    from fsg_executor.sequence import GraspTarget, run_grasp
+    from fsg_executor.grasp_sequence import GraspTarget, run_grasp
 
     cfg = ExecutorConfig(hand={"pressure": 0.9, "flat_pressure": 0.5})
     motion = cfg.motion.motion(cfg.hand.pressure, cfg.hand.flat_pressure)

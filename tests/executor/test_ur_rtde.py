@@ -130,7 +130,7 @@ def test_home_gripper_and_bad_input(ur):
 def test_the_worker_sequence_runs_on_the_ur_adapter(ur):
     """The same job sequence as in simulation drives the UR adapter (no world checks: holding unknown)."""
     from fsg.primitives import select_primitive
-    from fsg_executor.sequence import GraspTarget, MotionConfig, run_grasp
+    from fsg_executor.grasp_sequence import GraspTarget, MotionConfig, run_grasp
     states = []
     run_grasp(ur, GraspTarget(0.02, -0.03, 0.4, 0.05), select_primitive(0.004, 0.003), MotionConfig(hold_s=0.05),
               lambda s, **k: states.append(s.value))

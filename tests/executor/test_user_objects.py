@@ -13,7 +13,6 @@ EXAMPLE = Path(__file__).parents[1] / "sim" / "user_objects_example" / "objects.
 def test_run_options_build_a_sim_adapter_with_the_user_objects():
     from fsg.cli import build_parser
     from fsg_executor.cli import build_adapter, build_config
-    from fsg_executor.worker import reset_scene
 
     args = build_parser().parse_args(["executor", "run", "--adapter", "sim", "--objects-file", str(EXAMPLE),
                                       "--scene", "steel_can,box", "--seed", "4"])
@@ -24,11 +23,11 @@ def test_run_options_build_a_sim_adapter_with_the_user_objects():
         assert sorted(adapter.user_objects) == ["clear_case", "plastic_cup", "steel_can"]
         specs = [adapter.world.object_spec(b) for b in adapter.world.object_ids]
         assert [s.shape_id for s in specs][0] == "user/steel_can" and specs[1].family == "box"
-        objs = reset_scene(adapter, ["clear_case", "coin"], seed=1)
+        objs = adapter.reset_scene(["clear_case", "coin"], seed=1)
         assert [o["shape_id"] for o in objs][0] == "user/clear_case" and objs[1]["family"] == "coin"
         assert objs[0]["categories"] == ["transparent"] and len(adapter.world.object_ids) == 2
         with pytest.raises(ValueError, match=r"'mug2'.*nor a user object \(clear_case, plastic_cup, steel_can\)"):
-            reset_scene(adapter, ["mug2"])
+            adapter.reset_scene(["mug2"])
     finally:
         adapter.disconnect()
 

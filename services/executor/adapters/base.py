@@ -12,6 +12,10 @@ Threading contract: one thread (the worker's) calls the motion methods; `stop()`
 `safety_state()` may be called from any thread. `stop()` interrupts the current motion between
 control steps: the blocked call raises `MotionInterrupted`; further motion raises too until
 `clear_stop()`.
+
+A camera and a simulated world are not part of this interface: an adapter that has them also
+implements the small protocols of fsg_executor.capabilities (`Camera`, `SimControl`), and the
+worker offers their Zenoh services only then (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -152,24 +156,3 @@ class RobotAdapter(abc.ABC):
         """Whether the last released object lies in the basket (None: cannot tell)."""
         return None
 
-    def begin_job(self, target_xy: tuple[float, float]) -> None:  # noqa: B027 - optional hook
-        """Called before a job with the grasp position (world, m); simulation uses it to know
-        which object the world judges."""
-
-    def target_info(self) -> dict | None:
-        """What the adapter knows of the object of the current / last job (simulation: shape id,
-        family, categories), else None."""
-        return None
-
-    def objects_on_table(self) -> int | None:
-        """How many objects lie on the table inside the workspace (simulation), else None."""
-        return None
-
-    @property
-    def camera_id(self) -> str | None:
-        """Id of a camera this adapter serves (simulation), else None."""
-        return None
-
-    def capture_frame(self):
-        """One RGB-D frame (`fsg.frames.RGBDFrame`) of the adapter's camera, arm out of view."""
-        raise AdapterError(f"adapter {self.name} has no camera")

@@ -98,19 +98,21 @@ class SimAdapter(RobotAdapter):
     arm: "ur5" or "floating"; camera_id: id of the served camera; accel: TCP acceleration (m/s^2);
     physics_substeps: solver substeps per 1/240 s physics step, set on the world at connect (2:
     the thin nails and 1 mm cards need it; with 1 they pass into each other, docs/executor.md);
-    objects: user ObjectSpecs (fsg.sim.user_objects) the sim reset drops by name (`user_objects`).
+    objects: user ObjectSpecs (fsg.sim.user_objects) the sim reset drops by name (`user_objects`);
+    owns_world: close the world on disconnect (default: only a world built here).
+    Besides RobotAdapter it offers fsg_executor.capabilities.Camera and SimControl.
     """
 
     name = "sim"
 
     def __init__(self, world=None, *, seed: int = 0, sensor: str = "fuzzy", arm: str = "ur5",
                  camera_id: str = "sim0", accel: float = 1.0, gripper_params=None,
-                 realtime: bool = False, physics_substeps: int = 2, objects=()):
+                 realtime: bool = False, physics_substeps: int = 2, objects=(), owns_world: bool | None = None):
         super().__init__()
         if arm not in ("ur5", "floating"):
             raise ValueError(f"arm must be 'ur5' or 'floating', got {arm!r}")
         self.world = world
-        self._own_world = world is None
+        self._own_world = world is None if owns_world is None else owns_world
         self._seed, self._sensor, self.arm_kind = seed, sensor, arm
         self._camera_id = camera_id
         self.accel = accel
@@ -411,6 +413,37 @@ class SimAdapter(RobotAdapter):
     def objects_on_table(self) -> int | None:
         with self.lock:
             return None if self.world is None else len(self.world.objects_on_table())
+
+    def reset_scene(self, families, seed: int = 0, split: str = "test") -> list[dict]:
+        """Clear the table and drop one object per name: the user object of that name
+        (`user_objects`, from `--objects-file`), else a seeded object of that family of the split.
+        Returns the spawned objects (body id, shape id, family, categories, position in m)."""
+        from fsg.sim.objects import object_library
+
+        if self.world is None:
+            raise AdapterError("this adapter has no simulated world")
+        lib = object_library(split)
+        user = self.user_objects or {}
+        rng = np.random.default_rng(seed)
+        specs = []
+        for fam in families:
+            if fam in user:
+                specs.append(user[fam])
+                continue
+            pool = [s for s in lib if s.family == fam]
+            if not pool:
+                names = f" nor a user object ({', '.join(sorted(user))})" if user else ""
+                raise ValueError(f"no object family {fam!r} in split {split!r}{names}")
+            specs.append(pool[int(rng.integers(len(pool)))])
+        with self.lock:
+            self.world.remove_all()
+            ids = self.world.spawn(specs, rng) if specs else []
+            out = []
+            for b, s in zip(ids, specs, strict=True):
+                (x, y, z), _ = self.world.object_pose(b)
+                out.append({"body_id": b, "shape_id": s.shape_id, "family": s.family,
+                            "categories": sorted(s.categories), "position": [x, y, z]})
+        return out
 
     def object_held(self, min_height: float) -> bool | None:
         with self.lock:

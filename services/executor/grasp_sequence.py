@@ -20,6 +20,7 @@ from fsg.primitives import PrimitiveChoice
 from fsg.schemas import JobState
 
 from .adapters.base import AdapterError, RobotAdapter, TcpPose
+from .capabilities import SimControl
 
 
 class GraspFailed(AdapterError):
@@ -72,7 +73,8 @@ def _check(adapter: RobotAdapter, cfg: MotionConfig, what: str) -> None:
 def run_grasp(adapter: RobotAdapter, target: GraspTarget, choice: PrimitiveChoice, cfg: MotionConfig,
               report: Report) -> dict:
     """Execute one grasp; returns a detail dict (heights used). Raises GraspFailed on failure."""
-    adapter.begin_job((target.x, target.y))
+    if isinstance(adapter, SimControl):  # a simulated world judges the object at the grasp
+        adapter.begin_job((target.x, target.y))
     above = TcpPose(target.x, target.y, cfg.safe_z, target.yaw)
     close_z = float(choice.close_height)
     report(JobState.MOVING, detail={"to": [target.x, target.y, cfg.safe_z], "yaw_rad": target.yaw})
