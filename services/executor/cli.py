@@ -8,6 +8,8 @@ import logging
 import signal
 import sys
 
+from .adapters import make_adapter
+
 log = logging.getLogger("fsg.executor")
 
 
@@ -101,34 +103,8 @@ def build_config(args):
     return cfg.model_copy(update={"zenoh": z, "sim": sim, "motion": motion, "ur": ur})
 
 
-def build_adapter(cfg):
-    """The adapter a config asks for (sim: a SimWorld with the configured scene dropped; a bad
-    objects file raises fsg.sim.user_objects.ObjectsFileError before anything is built)."""
-    if cfg.adapter == "sim":
-        from fsg.sim.scene import SimWorld
-        from fsg.sim.user_objects import load_objects_file
-
-        from .adapters.sim import SimAdapter
-        user = load_objects_file(cfg.sim.objects_file) if cfg.sim.objects_file else []
-        client = None
-        if cfg.sim.gui:
-            import pybullet as pb
-            client = pb.connect(pb.GUI)
-            if client < 0:
-                raise RuntimeError("sim.gui: cannot open the PyBullet GUI (no display?); run headless without --gui")
-        world = SimWorld(seed=cfg.sim.seed, sensor=cfg.sim.sensor, client=client)
-        adapter = SimAdapter(world, camera_id=cfg.sim.camera_id, realtime=cfg.sim.realtime or cfg.sim.gui,
-                             objects=user, owns_world=True)
-        families = [f for f in cfg.sim.scene.split(",") if f]
-        if families:
-            adapter.connect()
-            adapter.reset_scene(families, seed=cfg.sim.seed, split=cfg.sim.split)
-        return adapter
-    from .adapters.ur_rtde import URRTDEAdapter, load_gripper_driver
-    u = cfg.ur
-    return URRTDEAdapter(u.host, base_xyz=(u.base_x, u.base_y, u.base_z), base_yaw=u.base_yaw,
-                         tcp_offset_z=u.tcp_offset_z, acceleration=u.acceleration,
-                         gripper=load_gripper_driver(u.gripper))
+# the adapter of a config: the one factory of fsg_executor.adapters
+build_adapter = make_adapter
 
 
 def _cmd_run(args) -> int:

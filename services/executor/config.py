@@ -14,6 +14,8 @@ from fsg.zenoh_config import zenoh_config
 from pydantic import BaseModel, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from .adapters.sim.config_sim import SimSettings
+from .adapters.ur_rtde.config_ur_rtde import URSettings
 from .grasp_sequence import MotionConfig
 
 
@@ -88,35 +90,6 @@ class MotionSettings(BaseModel):
                             lift_speed=self.lift_speed, hold_s=self.hold_s, lift_min_height=self.lift_min_height,
                             basket_xy=(self.basket_x, self.basket_y), pressure=pressure,
                             flat_pressure=pressure if flat_pressure is None else flat_pressure)
-
-
-class SimSettings(BaseModel):
-    """Simulation adapter: world seed, sensor model, served camera id, objects to spawn at start
-    (`scene`: comma-separated object families of the `split` or names of the `objects_file`, or ""
-    for an empty table); `objects_file`: a YAML / JSON file of user objects (fsg.sim.user_objects)
-    whose names the sim reset accepts too."""
-
-    seed: int = 0
-    sensor: Literal["fuzzy", "ideal"] = "fuzzy"
-    camera_id: str = "sim0"
-    scene: str = ""
-    split: Literal["train", "test", "holdout"] = "test"
-    objects_file: str = ""
-    realtime: bool = False
-    gui: bool = False  # open the PyBullet GUI (needs a display; implies realtime pacing)
-
-
-class URSettings(BaseModel):
-    """UR RTDE adapter: robot (or URSim) host, base pose in the world, gripper driver."""
-
-    host: str = "127.0.0.1"
-    base_x: float = -0.50
-    base_y: float = 0.0
-    base_z: float = 0.0
-    base_yaw: float = 0.0
-    tcp_offset_z: float = 0.121  # flange to fingertips of the soft hand, m (set on the robot as TCP)
-    acceleration: float = 0.5
-    gripper: str = "none"  # "none" (no hand attached) or "module:Class" of a GripperDriver
 
 
 class ExecutorConfig(BaseSettings):

@@ -11,7 +11,8 @@ import time
 import numpy as np
 import pytest
 from fsg_executor.adapters.base import MotionInterrupted, SafetyState, SafetyStop, TcpPose
-from fsg_executor.adapters.ur_rtde import URRTDEAdapter, _matrix_from_rotvec, _rotvec_from_matrix
+from fsg_executor.adapters.ur_rtde import URRTDEAdapter
+from fsg_executor.adapters.ur_rtde.ur_rtde_adapter import _matrix_from_rotvec, _rotvec_from_matrix
 
 from .fake_rtde import FakeRobot, FakeRTDEControlInterface, FakeRTDEReceiveInterface
 

@@ -1,5 +1,7 @@
-"""Robot adapters behind one interface (`base.RobotAdapter`); import implementations lazily:
-`sim` needs pybullet (the sim extra), `ur_rtde` needs the ur_rtde package (the ur extra)."""
+"""Robot adapters behind one interface (`base.RobotAdapter`), in LeRobot's shape: one folder per
+adapter with its settings and its implementation (sim/, ur_rtde/), one factory from the config
+(factory.make_adapter). `sim` needs pybullet (the sim extra), `ur_rtde` the ur_rtde package (the ur
+extra); both are imported when an adapter connects."""
 
 from .base import (
     AdapterError,
@@ -10,17 +12,7 @@ from .base import (
     SafetyStop,
     TcpPose,
 )
+from .factory import make_adapter
 
 __all__ = ["AdapterError", "GripperState", "MotionInterrupted", "RobotAdapter", "SafetyState", "SafetyStop",
            "TcpPose", "make_adapter"]
-
-
-def make_adapter(kind: str, **kwargs) -> RobotAdapter:
-    """'sim' -> SimAdapter, 'ur-rtde' -> URRTDEAdapter (keyword arguments passed through)."""
-    if kind == "sim":
-        from .sim import SimAdapter
-        return SimAdapter(**kwargs)
-    if kind in ("ur-rtde", "ur_rtde"):
-        from .ur_rtde import URRTDEAdapter
-        return URRTDEAdapter(**kwargs)
-    raise ValueError(f"unknown adapter {kind!r}; expected 'sim' or 'ur-rtde'")

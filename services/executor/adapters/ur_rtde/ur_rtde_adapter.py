@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .base import (
+from ..base import (
     AdapterError,
     GripperState,
     MotionInterrupted,

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from .base import (
+from ..base import (
     AdapterError,
     GripperState,
     MotionInterrupted,
