@@ -51,18 +51,57 @@ class ClassResult:
         return self.successes / self.trials if self.trials else float("nan")
 
 
-def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: str = "floating",
-                   seed: int = 0, progress: bool = True, hand=None, motion=None,
-                   gripper_params=None) -> dict[str, ClassResult]:
+def _attempt(adapter, world, spec, rng, hand, motion) -> tuple[TrialRecord, int | None]:
+    """One trial: drop `spec`, take one of its ground-truth labels at random, execute it with the
+    true height; the record and the primitive used (None: the object got no label)."""
     import pybullet as pb
     from fsg.primitives import select_primitive
     from fsg.sim.labels import label_to_world, scene_grasps
+
+    from .adapters.base import AdapterError
+    from .grasp_sequence import GraspFailed, GraspTarget, run_grasp
+
+    with adapter.lock:
+        world.remove_all()
+        (body,) = world.spawn([spec], rng)
+        frame = world.capture(rng)
+    labels = scene_grasps(frame)
+    with adapter.lock:
+        _pos, orn = world.object_pose(body)
+    z_axis = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]
+    lying = bool(abs(z_axis[2]) < math.cos(math.radians(45)))
+    idx = np.flatnonzero(labels.body_ids == body)
+    if len(idx) == 0:
+        nan = float("nan")
+        return TrialRecord(spec.family, spec.shape_id, lying, nan, nan, 0, nan, False, "no label", nan), None
+    i = int(idx[int(rng.integers(len(idx)))])
+    h = float(labels.heights_m[i])
+    wg = label_to_world(labels.grasp(i), h, frame.camera)
+    choice = select_primitive(h, h, hand)
+    width = min(max(wg.width, 0.003), 0.10)
+    ok, reason = False, ""
+    try:
+        run_grasp(adapter, GraspTarget(wg.x, wg.y, wg.yaw, width), choice, motion, lambda *a, **k: None)
+        ok = True
+    except GraspFailed as exc:
+        reason = str(exc)
+    except AdapterError as exc:
+        reason = f"robot: {exc}"
+    with adapter.lock:
+        lift = world.object_height_above_table(body) if body in world.object_ids else float("nan")
+    return TrialRecord(spec.family, spec.shape_id, lying, h, width, int(choice.primitive),
+                       float(choice.close_height), ok, reason, lift), int(choice.primitive)
+
+
+def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: str = "floating",
+                   seed: int = 0, progress: bool = True, hand=None, motion=None,
+                   gripper_params=None) -> dict[str, ClassResult]:
     from fsg.sim.objects import object_library, objects_by_category
     from fsg.sim.scene import SimWorld
 
     from .adapters.base import AdapterError
     from .adapters.sim import SimAdapter
-    from .grasp_sequence import GraspFailed, GraspTarget, retreat, run_grasp
+    from .grasp_sequence import retreat
 
     if hand is None or motion is None:
         from .config import ExecutorConfig
@@ -71,11 +110,10 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
         motion = motion or cfg.motion.motion(cfg.hand.pressure, cfg.hand.flat_pressure)
     lib = object_library(split)
     results: dict[str, ClassResult] = {}
-    total = trials * len(classes)
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=total, desc="hand check", unit="grasp")
+        bar = tqdm(total=trials * len(classes), desc="hand check", unit="grasp")
     world = SimWorld(seed=seed, sensor="ideal")
     adapter = SimAdapter(world, arm=arm, gripper_params=gripper_params)
     adapter.connect()
@@ -87,53 +125,26 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
             rng = np.random.default_rng([seed, ci, 0xC4EC])
             for _t in range(trials):
                 spec = pool[int(rng.integers(len(pool)))]
-                with adapter.lock:
-                    world.remove_all()
-                    (body,) = world.spawn([spec], rng)
-                    frame = world.capture(rng)
-                labels = scene_grasps(frame)
-                with adapter.lock:
-                    _pos, orn = world.object_pose(body)
-                z_axis = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]
-                lying = bool(abs(z_axis[2]) < math.cos(math.radians(45)))
-                idx = np.flatnonzero(labels.body_ids == body)
+                record, prim = _attempt(adapter, world, spec, rng, hand, motion)
                 res.trials += 1
-                if len(idx) == 0:
+                res.records.append(record)
+                if prim is None:
                     res.failures["no label"] = res.failures.get("no label", 0) + 1
-                    res.records.append(TrialRecord(spec.family, spec.shape_id, lying, float("nan"), float("nan"), 0,
-                                                   float("nan"), False, "no label", float("nan")))
                     if bar:
                         bar.update(1)
                     continue
-                i = int(idx[int(rng.integers(len(idx)))])
-                h = float(labels.heights_m[i])
-                wg = label_to_world(labels.grasp(i), h, frame.camera)
-                choice = select_primitive(h, h, hand)
-                width = min(max(wg.width, 0.003), 0.10)
-                ok, reason = False, ""
-                try:
-                    run_grasp(adapter, GraspTarget(wg.x, wg.y, wg.yaw, width), choice, motion, lambda *a, **k: None)
-                    ok = True
-                except GraspFailed as exc:
-                    reason = str(exc)
-                except AdapterError as exc:
-                    reason = f"robot: {exc}"
-                with adapter.lock:
-                    lift = world.object_height_above_table(body) if body in world.object_ids else float("nan")
-                res.records.append(TrialRecord(spec.family, spec.shape_id, lying, h, width, int(choice.primitive),
-                                               float(choice.close_height), ok, reason, lift))
                 try:
                     retreat(adapter, motion)
                 except AdapterError:
                     adapter.disconnect()
                     adapter = SimAdapter(world, arm=arm, gripper_params=gripper_params)
                     adapter.connect()
-                prim = int(choice.primitive)
-                s, n = res.by_primitive.get(prim, (0, 0))
-                res.by_primitive[prim] = (s + ok, n + 1)
+                ok = record.ok
+                s_, n_ = res.by_primitive.get(prim, (0, 0))
+                res.by_primitive[prim] = (s_ + ok, n_ + 1)
                 res.successes += ok
                 if not ok:
-                    res.failures[reason] = res.failures.get(reason, 0) + 1
+                    res.failures[record.reason] = res.failures.get(record.reason, 0) + 1
                 if bar:
                     bar.update(1)
                     bar.set_postfix_str(f"{cls} {res.successes}/{res.trials}")

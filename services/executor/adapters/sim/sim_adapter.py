@@ -8,7 +8,8 @@ gripper (hand-only validation runs).
 
 Success is judged by the world: `object_held` reads the target object's lowest point above the
 table, `object_placed` asks `SimWorld.is_in_basket`. The target is the object nearest to the
-grasp position given to `begin_job`.
+grasp position given to `begin_job` (world_checks.py: the SimControl side; motion_profile.py: the
+motion maths).
 
 Thread safety: all world access holds `self.lock` (an RLock); motions take it per control tick,
 so a camera capture can interleave between ticks. `stop()` only sets an event.
@@ -31,6 +32,8 @@ from ..base import (
     SafetyStop,
     TcpPose,
 )
+from .motion_profile import _closest_yaw, _down_quat, trapezoid
+from .world_checks import SimWorldChecks
 
 PHYSICS_HZ = 240
 TICK_STEPS = 2  # physics steps per control tick (120 Hz control)
@@ -38,60 +41,7 @@ READY_REST_Q = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
 READY_TCP = (0.0, 0.0, 0.30)
 
 
-def _down_quat(yaw: float):
-    """Quaternion (xyzw) of a tool pointing down (tool z = world -z) with tool x at `yaw`."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    R = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
-    return _mat_to_quat(R)
-
-
-def _mat_to_quat(R: np.ndarray):
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        return ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax([R[0, 0], R[1, 1], R[2, 2]]))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = math.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k]) * 2
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return tuple(q)
-
-
-def _closest_yaw(yaw: float, current: float) -> float:
-    """The yaw equivalent to `yaw` modulo pi (a two-finger hand is symmetric) nearest `current`."""
-    return yaw + math.pi * round((current - yaw) / math.pi)
-
-
-def trapezoid(distance: float, v_max: float, a_max: float):
-    """Duration (s) and s(t) in [0, 1] of a trapezoidal (or triangular) velocity profile."""
-    if distance <= 1e-9:
-        return 0.0, lambda t: 1.0
-    t_acc = v_max / a_max
-    if a_max * t_acc * t_acc >= distance:  # triangular
-        t_acc = math.sqrt(distance / a_max)
-        v_max = a_max * t_acc
-    t_flat = (distance - a_max * t_acc * t_acc) / v_max
-    T = 2 * t_acc + t_flat
-
-    def s(t: float) -> float:
-        t = min(max(t, 0.0), T)
-        if t < t_acc:
-            d = 0.5 * a_max * t * t
-        elif t < t_acc + t_flat:
-            d = 0.5 * a_max * t_acc * t_acc + v_max * (t - t_acc)
-        else:
-            r = T - t
-            d = distance - 0.5 * a_max * r * r
-        return min(1.0, d / distance)
-
-    return T, s
-
-
-class SimAdapter(RobotAdapter):
+class SimAdapter(SimWorldChecks, RobotAdapter):
     """UR5 + soft gripper in a `fsg.sim.scene.SimWorld` (built here unless one is given).
 
     world: an existing SimWorld (its objects and camera are used); seed / sensor: for a new one;
@@ -383,78 +333,6 @@ class SimAdapter(RobotAdapter):
         self._stop.clear()
         if self._safety == SafetyState.PROTECTIVE_STOP:
             self._safety = SafetyState.NORMAL
-
-    # ------------------------------------------------------------------ world checks
-    def begin_job(self, target_xy) -> None:
-        with self.lock:
-            self._target = None
-            if self.world is None:
-                return
-            best, best_d = None, 0.10  # the object must be within 10 cm of the grasp
-            for b in self.world.object_ids:
-                (x, y, _z), _ = self.world.object_pose(b)
-                d = math.hypot(x - target_xy[0], y - target_xy[1])
-                if d < best_d:
-                    best, best_d = b, d
-            self._target = best
-
-    @property
-    def target(self) -> int | None:
-        return self._target
-
-    def target_info(self) -> dict | None:
-        with self.lock:
-            if self._target is None or self.world is None or self._target not in self.world.object_ids:
-                return None
-            spec = self.world.object_spec(self._target)
-            return {"body_id": self._target, "shape_id": spec.shape_id, "family": spec.family,
-                    "categories": sorted(spec.categories)}
-
-    def objects_on_table(self) -> int | None:
-        with self.lock:
-            return None if self.world is None else len(self.world.objects_on_table())
-
-    def reset_scene(self, families, seed: int = 0, split: str = "test") -> list[dict]:
-        """Clear the table and drop one object per name: the user object of that name
-        (`user_objects`, from `--objects-file`), else a seeded object of that family of the split.
-        Returns the spawned objects (body id, shape id, family, categories, position in m)."""
-        from fsg.sim.objects import object_library
-
-        if self.world is None:
-            raise AdapterError("this adapter has no simulated world")
-        lib = object_library(split)
-        user = self.user_objects or {}
-        rng = np.random.default_rng(seed)
-        specs = []
-        for fam in families:
-            if fam in user:
-                specs.append(user[fam])
-                continue
-            pool = [s for s in lib if s.family == fam]
-            if not pool:
-                names = f" nor a user object ({', '.join(sorted(user))})" if user else ""
-                raise ValueError(f"no object family {fam!r} in split {split!r}{names}")
-            specs.append(pool[int(rng.integers(len(pool)))])
-        with self.lock:
-            self.world.remove_all()
-            ids = self.world.spawn(specs, rng) if specs else []
-            out = []
-            for b, s in zip(ids, specs, strict=True):
-                (x, y, z), _ = self.world.object_pose(b)
-                out.append({"body_id": b, "shape_id": s.shape_id, "family": s.family,
-                            "categories": sorted(s.categories), "position": [x, y, z]})
-        return out
-
-    def object_held(self, min_height: float) -> bool | None:
-        with self.lock:
-            if self._target is None:
-                return False
-            return (self.world.object_height_above_table(self._target) >= min_height
-                    and self.gripper.touching(self._target))
-
-    def object_placed(self) -> bool | None:
-        with self.lock:
-            return self._target is not None and self.world.is_in_basket(self._target)
 
     # ------------------------------------------------------------------ camera
     @property
