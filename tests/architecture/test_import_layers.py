@@ -56,3 +56,23 @@ def test_a_service_importing_a_tool_breaks_the_layers(tmp_path):
     assert r.returncode != 0, r.stdout
     assert "one direction: core <- services <- tools BROKEN" in r.stdout
     assert "fsg imports no service and no tool KEPT" in r.stdout
+
+
+def test_every_package_is_built_and_every_module_is_in_the_layout():
+    """pyproject.toml lists every package of the tree (a wheel without one breaks the image), and the
+    README's Layout names every module of the services, the tools and the core's top level."""
+    import tomllib
+
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(cfg["packages"])
+    for name, rel in PACKAGES.items():
+        for init in (REPO / rel).rglob("__init__.py"):
+            sub = init.parent.relative_to(REPO / rel).parts
+            assert ".".join((name, *sub)) in listed, f"pyproject.toml does not list {'.'.join((name, *sub))}"
+    readme = (REPO / "README.md").read_text()
+    layout = readme[readme.index("## Layout"):readme.index("## Conventions")]
+    for rel in ("shared/fsg", "services/inference", "services/inference/routes", "services/executor",
+                "services/executor/adapters", "tools", "tools/bench"):
+        for p in (REPO / rel).iterdir():
+            if p.suffix == ".py" and p.name != "__init__.py" or p.is_dir() and (p / "__init__.py").exists():
+                assert p.name in layout, f"README Layout does not name {p.relative_to(REPO)}"
