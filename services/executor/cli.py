@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import signal
@@ -94,9 +95,9 @@ def build_config(args):
         v = getattr(args, attr, None)
         if v is not None:
             setattr(sim, attr, v)
-    motion = cfg.motion.model_copy()
+    motion = cfg.motion
     if getattr(args, "hold_s", None) is not None:
-        motion.hold_s = args.hold_s
+        motion = dataclasses.replace(motion, hold_s=args.hold_s)
     ur = cfg.ur.model_copy()
     if getattr(args, "ur_host", None):
         ur.host = args.ur_host

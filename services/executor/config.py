@@ -6,12 +6,14 @@ Units: metres, radians, seconds, world frame (README "Conventions": z up, table 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Literal
 
 from fsg.primitives import HandConstants
 from fsg.zenoh_config import zenoh_config
 from pydantic import BaseModel, Field, model_validator
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from .adapters.sim.config_sim import SimSettings
@@ -34,15 +36,11 @@ class ZenohSettings(BaseModel):
                             self.multicast_scouting)
 
 
-class HandSettings(BaseModel):
-    """The hand's primitive constants (fsg.primitives.HandConstants) and its opening range (m)."""
+@pydantic_dataclass(frozen=True)
+class HandSettings(HandConstants):
+    """The hand: its primitive constants (declared once, in fsg.primitives.HandConstants: z1, h_c,
+    grip_depth, agree_tol, sigma_k, finger_reach), its opening range (m) and its squeeze (0..1)."""
 
-    z1: float = -0.004
-    h_c: float = 0.015
-    grip_depth: float = 0.035  # primitive 2 closes this far below the top (a lying 6-7 cm bottle at its equator)
-    agree_tol: float = 0.015
-    sigma_k: float = 2.0  # plausible heights h* +- sigma_k x the plan's sigma_m
-    finger_reach: float = 0.095  # fingertips at most this far below a top (palm 100.9 mm above them)
     min_width: float = 0.003
     # A plan width is the object's extent plus an 8 mm finger margin each side (fsg.sim.labels).
     # The soft gripper opens to the plan width + 0.02 m, saturated at its 0.11 m gap, so a plan is
@@ -52,8 +50,8 @@ class HandSettings(BaseModel):
     flat_pressure: float = Field(1.0, gt=0, le=1)  # primitive 1 (flat / small, close while lifting)
 
     def constants(self) -> HandConstants:
-        return HandConstants(z1=self.z1, h_c=self.h_c, grip_depth=self.grip_depth, agree_tol=self.agree_tol,
-                             sigma_k=self.sigma_k, finger_reach=self.finger_reach)
+        """The primitive constants alone (a plain HandConstants)."""
+        return HandConstants(**{f.name: getattr(self, f.name) for f in dataclasses.fields(HandConstants)})
 
 
 class WorkspaceSettings(BaseModel):
@@ -75,23 +73,6 @@ class WorkspaceSettings(BaseModel):
         return self
 
 
-class MotionSettings(BaseModel):
-    safe_z: float = 0.25
-    move_speed: float = Field(0.25, gt=0, le=1.0)
-    approach_speed: float = Field(0.06, gt=0, le=0.5)
-    lift_speed: float = Field(0.15, gt=0, le=1.0)
-    hold_s: float = Field(2.0, ge=0)
-    lift_min_height: float = 0.10
-    basket_x: float = 0.0
-    basket_y: float = 0.40
-
-    def motion(self, pressure: float, flat_pressure: float | None = None) -> MotionConfig:
-        return MotionConfig(safe_z=self.safe_z, move_speed=self.move_speed, approach_speed=self.approach_speed,
-                            lift_speed=self.lift_speed, hold_s=self.hold_s, lift_min_height=self.lift_min_height,
-                            basket_xy=(self.basket_x, self.basket_y), pressure=pressure,
-                            flat_pressure=pressure if flat_pressure is None else flat_pressure)
-
-
 class ExecutorConfig(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="FSG_EXECUTOR_", env_nested_delimiter="__", extra="ignore")
 
@@ -104,6 +85,6 @@ class ExecutorConfig(BaseSettings):
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     hand: HandSettings = Field(default_factory=HandSettings)
     workspace: WorkspaceSettings = Field(default_factory=WorkspaceSettings)
-    motion: MotionSettings = Field(default_factory=MotionSettings)
+    motion: MotionConfig = Field(default_factory=MotionConfig)  # the job sequence's motion (grasp_sequence)
     sim: SimSettings = Field(default_factory=SimSettings)
     ur: URSettings = Field(default_factory=URSettings)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 from fsg.primitives import PrimitiveChoice
 from fsg.schemas import JobState
+from pydantic import Field
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from .adapters.base import AdapterError, RobotAdapter, TcpPose
 from .capabilities import SimControl
@@ -27,26 +29,31 @@ class GraspFailed(AdapterError):
     """The grasp was executed but did not succeed (reason in the message)."""
 
 
-@dataclass(frozen=True)
+@pydantic_dataclass(frozen=True)
 class MotionConfig:
-    """Speeds (m/s), heights (m above the table), durations (s) of the job sequence."""
+    """Speeds (m/s), heights (m above the table), durations (s) of the job sequence, world frame.
+    These are the executor's motion settings too (`FSG_EXECUTOR_MOTION__<FIELD>`, fsg_executor.config);
+    the squeeze is the hand's (`HandSettings.pressure`, `flat_pressure`)."""
 
     safe_z: float = 0.25  # TCP height for transfers above the workspace
-    move_speed: float = 0.25  # UR default tool speed
-    approach_speed: float = 0.06  # last `approach_clearance` before the closing height
+    move_speed: float = Field(0.25, gt=0, le=1.0)  # UR default tool speed
+    approach_speed: float = Field(0.06, gt=0, le=0.5)  # last `approach_clearance` before the closing height
     approach_clearance: float = 0.04
-    lift_speed: float = 0.15
+    lift_speed: float = Field(0.15, gt=0, le=1.0)
     close_lift: float = 0.015  # primitive 1: rise while closing
     close_lift_speed: float = 0.01
     close_lift_delay_s: float = 0.15  # primitive 1: fingers start sweeping along the table first
-    pressure: float = 1.0
-    flat_pressure: float = 1.0  # primitive 1: a gentler squeeze keeps the nails from cutting into thin objects
     lift_min_height: float = 0.10  # object's lowest point above the table to count as lifted
-    hold_s: float = 2.0
-    basket_xy: tuple[float, float] = (0.0, 0.40)
+    hold_s: float = Field(2.0, ge=0)
+    basket_x: float = 0.0  # basket centre, world frame
+    basket_y: float = 0.40
     basket_clearance: float = 0.10  # object's lowest point above the basket walls' base when released
     settle_s: float = 0.8
     release_height: float = 0.015  # object's lowest point above the basket floor at release (m): placed, not dropped
+
+    @property
+    def basket_xy(self) -> tuple[float, float]:
+        return (self.basket_x, self.basket_y)
 
 
 @dataclass(frozen=True)
@@ -71,8 +78,10 @@ def _check(adapter: RobotAdapter, cfg: MotionConfig, what: str) -> None:
 
 
 def run_grasp(adapter: RobotAdapter, target: GraspTarget, choice: PrimitiveChoice, cfg: MotionConfig,
-              report: Report) -> dict:
-    """Execute one grasp; returns a detail dict (heights used). Raises GraspFailed on failure."""
+              report: Report, pressure: float = 1.0, flat_pressure: float = 1.0) -> dict:
+    """Execute one grasp; returns a detail dict (heights used). Raises GraspFailed on failure.
+    pressure / flat_pressure: the hand's squeeze 0..1 for primitive 2 / primitive 1 (a gentler one
+    keeps the nails from cutting into thin objects)."""
     if isinstance(adapter, SimControl):  # a simulated world judges the object at the grasp
         adapter.begin_job((target.x, target.y))
     above = TcpPose(target.x, target.y, cfg.safe_z, target.yaw)
@@ -87,12 +96,12 @@ def run_grasp(adapter: RobotAdapter, target: GraspTarget, choice: PrimitiveChoic
 
     report(JobState.CLOSING, detail={"close_height_m": close_z, "close_while_lifting": choice.close_while_lifting})
     if choice.close_while_lifting:
-        adapter.gripper_close(cfg.flat_pressure, wait=False)
+        adapter.gripper_close(flat_pressure, wait=False)
         adapter.wait(cfg.close_lift_delay_s)
         adapter.move_linear(above.with_z(close_z + cfg.close_lift), cfg.close_lift_speed)
         adapter.wait(0.2)
     else:
-        adapter.gripper_close(cfg.pressure)
+        adapter.gripper_close(pressure)
 
     # Lift so that the object's lowest point (at most the closing height below the TCP) clears
     # lift_min_height with a margin.

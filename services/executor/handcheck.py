@@ -81,7 +81,8 @@ def _attempt(adapter, world, spec, rng, hand, motion) -> tuple[TrialRecord, int 
     width = min(max(wg.width, 0.003), 0.10)
     ok, reason = False, ""
     try:
-        run_grasp(adapter, GraspTarget(wg.x, wg.y, wg.yaw, width), choice, motion, lambda *a, **k: None)
+        run_grasp(adapter, GraspTarget(wg.x, wg.y, wg.yaw, width), choice, motion, lambda *a, **k: None,
+                  getattr(hand, "pressure", 1.0), getattr(hand, "flat_pressure", 1.0))
         ok = True
     except GraspFailed as exc:
         reason = str(exc)
@@ -106,8 +107,8 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
     if hand is None or motion is None:
         from .config import ExecutorConfig
         cfg = ExecutorConfig()
-        hand = hand or cfg.hand.constants()
-        motion = motion or cfg.motion.motion(cfg.hand.pressure, cfg.hand.flat_pressure)
+        hand = hand or cfg.hand  # HandSettings: the primitive constants and the squeeze
+        motion = motion or cfg.motion
     lib = object_library(split)
     results: dict[str, ClassResult] = {}
     bar = None

@@ -33,10 +33,12 @@ class Job:
 class JobRunner:
     """Run `loop()` in one thread; `stopping` (set by the worker) ends it."""
 
-    def __init__(self, adapter: RobotAdapter, motion: MotionConfig, status: StatusPublisher, capacity: int,
+    def __init__(self, adapter: RobotAdapter, motion: MotionConfig, hand, status: StatusPublisher, capacity: int,
                  stopping: threading.Event):
+        """hand: the hand's settings (its squeeze: `pressure`, `flat_pressure`, 0..1)."""
         self.adapter = adapter
         self.motion = motion
+        self.hand = hand
         self.status = status
         self.capacity = capacity
         self.stopping = stopping
@@ -136,7 +138,8 @@ class JobRunner:
         g = plan.grasp
         target = GraspTarget(g.x, g.y, g.yaw_rad, g.width_m)
         try:
-            detail = run_grasp(self.adapter, target, choice, self.motion, report)
+            detail = run_grasp(self.adapter, target, choice, self.motion, report, self.hand.pressure,
+                               self.hand.flat_pressure)
             self.adapter.home()
         except MotionInterrupted:
             if self.stopping.is_set() and job.cancel_reason is None:

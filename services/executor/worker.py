@@ -48,7 +48,7 @@ class Worker:
         self.adapter = adapter
         self.journal = journal
         self.hand = config.hand.constants()
-        self.motion = config.motion.motion(config.hand.pressure, config.hand.flat_pressure)
+        self.motion = config.motion
         self._stopping = threading.Event()
         self._stop_requested = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -56,7 +56,7 @@ class Worker:
         self.session = None
         self._token = None
         self.status: StatusPublisher | None = None
-        self.runner = JobRunner(adapter, self.motion, None, config.queue_capacity, self._stopping)
+        self.runner = JobRunner(adapter, self.motion, config.hand, None, config.queue_capacity, self._stopping)
         self.intake: Intake | None = None
         self.sim = SimServices(config.cell, config.executor_id, adapter, self.runner)
         self._state_label = "idle"

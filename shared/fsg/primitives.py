@@ -71,7 +71,8 @@ class HandConstants:
 
     z1: fingertip height for tight contact with the table (<= 0 presses into it).
     h_c: height threshold between the two primitives.
-    grip_depth: how far below the object's top the fingertips close in primitive 2.
+    grip_depth: how far below the object's top the fingertips close in primitive 2 (35 mm: a lying
+      6-7 cm bottle at its equator).
     agree_tol: agreement tolerance of h* and h_m for the "consistent" rule.
     sigma_k: the plausible height range is h* +- sigma_k x h_sigma (dimensionless).
     finger_reach: how far below an object's top the palm lets the fingertips go. The soft gripper

@@ -52,7 +52,8 @@ class Cell:
         from fsg.sim.scene import SimWorld
         from fsg_executor.adapters.sim import SimAdapter
         from fsg_executor.client import ExecutorClient
-        from fsg_executor.config import ExecutorConfig, MotionSettings, ZenohSettings
+        from fsg_executor.config import ExecutorConfig, ZenohSettings
+        from fsg_executor.grasp_sequence import MotionConfig
         from fsg_executor.worker import Worker
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
@@ -61,7 +62,7 @@ class Cell:
         self.config = ExecutorConfig(executor_id=executor_id, queue_capacity=queue_capacity,
                                      journal_path=tmp_path / f"journal-{self.port}.sqlite",
                                      zenoh=ZenohSettings(listen=[self.endpoint]),
-                                     motion=MotionSettings(hold_s=hold_s))
+                                     motion=MotionConfig(hold_s=hold_s))
         self.worker = Worker(self.config, self.adapter).start()
         self.client = ExecutorClient("cell1", connect=[self.endpoint])
         self.client.wait_for_executor(executor_id, timeout=15)

@@ -198,8 +198,7 @@ def test_primitive_1_closes_at_the_flat_pressure_primitive_2_at_the_normal_one()
     from fsg_executor.grasp_sequence import GraspTarget, run_grasp
 
     cfg = ExecutorConfig(hand={"pressure": 0.9, "flat_pressure": 0.5})
-    motion = cfg.motion.motion(cfg.hand.pressure, cfg.hand.flat_pressure)
-    assert (motion.pressure, motion.flat_pressure) == (0.9, 0.5)
+    assert (cfg.hand.pressure, cfg.hand.flat_pressure) == (0.9, 0.5)
     with SimWorld(seed=0, sensor="ideal") as w:
         a = SimAdapter(w, arm="floating")
         a.connect()
@@ -216,5 +215,5 @@ def test_primitive_1_closes_at_the_flat_pressure_primitive_2_at_the_normal_one()
                     seen[family] = a.gripper_state().pressure
 
             run_grasp(a, GraspTarget(0.0, 0.0, 0.0, min(spec.dims[0], spec.dims[1]) + 0.016), choice,
-                      motion, report)
+                      cfg.motion, report, cfg.hand.pressure, cfg.hand.flat_pressure)
     assert seen == {"coin": 0.5, "box": 0.9}

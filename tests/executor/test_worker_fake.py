@@ -15,13 +15,14 @@ from .fake_adapter import FakeAdapter
 class FakeCell:
     def __init__(self, tmp_path, adapter: FakeAdapter, **config):
         from fsg_executor.client import ExecutorClient
-        from fsg_executor.config import ExecutorConfig, MotionSettings, ZenohSettings
+        from fsg_executor.config import ExecutorConfig, ZenohSettings
+        from fsg_executor.grasp_sequence import MotionConfig
         from fsg_executor.worker import Worker
 
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.adapter = adapter
         cfg = ExecutorConfig(executor_id="fake1", journal_path=tmp_path / "journal.sqlite",
-                             zenoh=ZenohSettings(listen=[endpoint]), motion=MotionSettings(hold_s=0.0), **config)
+                             zenoh=ZenohSettings(listen=[endpoint]), motion=MotionConfig(hold_s=0.0), **config)
         self.worker = Worker(cfg, adapter).start()
         self.client = ExecutorClient("cell1", connect=[endpoint])
         self.client.wait_for_executor("fake1", timeout=15)
