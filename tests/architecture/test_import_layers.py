@@ -37,25 +37,33 @@ def test_contracts_hold_on_the_tree(tmp_path):
     assert "2 kept, 0 broken" in r.stdout
 
 
-def test_a_core_module_importing_a_service_breaks_both_contracts(tmp_path):
+def lint_with(tmp_path, module: str, line: str) -> str:
+    """lint-imports' report on a copy of the tree in which `module` (a path under src) gets `line`;
+    asserts that it fails."""
     src = copy_tree(tmp_path)
-    geometry = src / "fsg" / "geometry.py"
-    geometry.write_text(geometry.read_text() + "\n\ndef _violation():\n    from fsg_executor import client  # noqa\n")
+    path = src / module
+    path.write_text(path.read_text() + f"\n\n{line}  # noqa\n")
     r = lint_imports(tmp_path, src)
     assert r.returncode != 0, r.stdout
-    assert "one direction: core <- services <- tools BROKEN" in r.stdout
-    assert "fsg imports no service and no tool BROKEN" in r.stdout
-    assert "fsg.geometry -> fsg_executor.client" in r.stdout
+    return r.stdout
+
+
+def test_a_core_module_importing_a_service_breaks_both_contracts(tmp_path):
+    out = lint_with(tmp_path, "fsg/geometry.py", "def _violation():\n    from fsg_executor import client")
+    assert "one direction: core <- services <- tools BROKEN" in out
+    assert "fsg imports no service and no tool BROKEN" in out
+    assert "fsg.geometry -> fsg_executor.client" in out
 
 
 def test_a_service_importing_a_tool_breaks_the_layers(tmp_path):
-    src = copy_tree(tmp_path)
-    worker = src / "fsg_executor" / "journal.py"
-    worker.write_text(worker.read_text() + "\n\nimport fsg_tools.sim_cell  # noqa\n")
-    r = lint_imports(tmp_path, src)
-    assert r.returncode != 0, r.stdout
-    assert "one direction: core <- services <- tools BROKEN" in r.stdout
-    assert "fsg imports no service and no tool KEPT" in r.stdout
+    out = lint_with(tmp_path, "fsg_executor/journal.py", "import fsg_tools.sim_cell")
+    assert "one direction: core <- services <- tools BROKEN" in out
+    assert "fsg imports no service and no tool KEPT" in out
+
+
+def test_one_service_importing_the_other_breaks_the_layers(tmp_path):
+    out = lint_with(tmp_path, "fsg_inference/publisher.py", "import fsg_executor.client")
+    assert "one direction: core <- services <- tools BROKEN" in out
 
 
 def test_every_package_is_built_and_every_module_is_in_the_layout():

@@ -11,21 +11,14 @@ from __future__ import annotations
 
 import threading
 
-from fsg_executor.adapters.base import (
-    AdapterError,
-    GripperState,
-    MotionInterrupted,
-    RobotAdapter,
-    SafetyState,
-    SafetyStop,
-    TcpPose,
-)
+from fsg_executor.adapters import base
+from fsg_executor.adapters.base import AdapterError, GripperState, MotionInterrupted, SafetyState, TcpPose
 
 HOME = TcpPose(0.0, -0.30, 0.40, 0.0)
 MAX_OPENING = 0.11  # m, the soft gripper's gap
 
 
-class FakeAdapter(RobotAdapter):
+class FakeAdapter(base.RobotAdapter):
     name = "fake"
 
     def __init__(self, holds: bool = True, placed: bool = True, motion_s: float = 0.0):
@@ -57,7 +50,7 @@ class FakeAdapter(RobotAdapter):
         if not self._connected:
             raise AdapterError("fake robot: not connected")
         if self._safety == SafetyState.PROTECTIVE_STOP:
-            raise SafetyStop("fake robot: protective stop")
+            raise base.SafetyStop("fake robot: protective stop")
         if self._stop.is_set() or self._stop.wait(self.motion_s):
             raise MotionInterrupted("fake robot: stopped")
         self.motion_count += 1
