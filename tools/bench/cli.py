@@ -14,18 +14,16 @@ REDUCED = {"trials": 1, "height_trials": 2, "model_repeats": 10, "serve_requests
            "clutter_objects": 3, "clutter_rounds": 1}
 
 
-def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: closed-loop grasping, height, model and service latency")
-    bs = p.add_subparsers(dest="bench_command", metavar="BENCH")
+def _common(q, default_json) -> None:
+    q.add_argument("--json", default=None, help=f"write the figures as JSON (default {default_json})")
+    q.add_argument("--seed", type=int, default=0, help="trial seed (same seed, same scenes)")
+    q.add_argument("--models", default="models", help="directory of ONNX models and cards")
+    q.add_argument("--out", default="bench-results", help="output directory (Markdown, PNG)")
 
-    def common(q, default_json):
-        q.add_argument("--json", default=None, help=f"write the figures as JSON (default {default_json})")
-        q.add_argument("--seed", type=int, default=0, help="trial seed (same seed, same scenes)")
-        q.add_argument("--models", default="models", help="directory of ONNX models and cards")
-        q.add_argument("--out", default="bench-results", help="output directory (Markdown, PNG)")
 
+def _register_grasp(bs) -> None:
     g = bs.add_parser("grasp", help="Table I: closed-loop grasp success in simulation")
-    common(g, "bench-results/grasp_bench.json")
+    _common(g, "bench-results/grasp_bench.json")
     g.add_argument("--model", action="append", dest="methods", default=None,
                    help="method to run (repeatable): fsg, ggcnn2-rgbd, ggcnn2-depth, or an ablation "
                         "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-ideal-sensor, fsg-sigma-off)")
@@ -52,20 +50,26 @@ def register(sub) -> None:
     g.add_argument("--max-failures", type=int, default=3, help="clutter mode: stop a round after K failures in a row")
     g.set_defaults(func=_grasp)
 
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks: closed-loop grasping, height, model and service latency")
+    bs = p.add_subparsers(dest="bench_command", metavar="BENCH")
+    _register_grasp(bs)
+
     r = bs.add_parser("report", help="merge grasp-bench JSON files of one seed into one Table I")
     r.add_argument("inputs", nargs="+", help="grasp_bench.json files")
     r.add_argument("--out", default="bench-results")
     r.set_defaults(func=lambda args: grasp_bench_merge(args))
 
     h = bs.add_parser("height", help="Table II: height prediction error at the top grasp")
-    common(h, "bench-results/height_bench.json")
+    _common(h, "bench-results/height_bench.json")
     h.add_argument("--trials", type=int, default=FULL["height_trials"])
     h.add_argument("--objects", nargs="*", default=None)
     h.add_argument("--model", default="fsg")
     h.set_defaults(func=_height)
 
     m = bs.add_parser("model", help="inference time per model: torch eager, bf16, onnxruntime fp32, int8")
-    common(m, "bench-results/model_bench.json")
+    _common(m, "bench-results/model_bench.json")
     m.add_argument("--model", action="append", dest="names", default=None)
     m.add_argument("--data", default=None, help="test split for the int8 accuracy check (e.g. data/test)")
     m.add_argument("--threads", type=int, default=2)
@@ -80,7 +84,7 @@ def register(sub) -> None:
     m.set_defaults(func=_model)
 
     s = bs.add_parser("serve", help="POST /grasp latency at concurrency 1, 2, 4, 8 vs the bare session")
-    common(s, "bench-results/serve_bench.json")
+    _common(s, "bench-results/serve_bench.json")
     s.add_argument("--requests", type=int, default=FULL["serve_requests"])
     s.add_argument("--model", default="fsg")
     s.add_argument("--threads", type=int, default=0, help="the service's intra-op threads (0 = default)")
@@ -90,7 +94,7 @@ def register(sub) -> None:
     s.set_defaults(func=_serve)
 
     a = bs.add_parser("all", help="every benchmark (use --reduced for the minutes-long version of make bench)")
-    common(a, "bench-results/<name>.json")
+    _common(a, "bench-results/<name>.json")
     a.add_argument("--reduced", action="store_true")
     a.add_argument("--data", default=None)
     a.set_defaults(func=_all)
