@@ -4,17 +4,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from .base import RobotAdapter
 
-if TYPE_CHECKING:
-    from ..config import ExecutorConfig
 
-
-def make_adapter(cfg: ExecutorConfig) -> RobotAdapter:
-    """The adapter a config asks for (sim: a SimWorld with the configured scene dropped; a bad
-    objects file raises fsg.sim.user_objects.ObjectsFileError before anything is built)."""
+def make_adapter(cfg) -> RobotAdapter:
+    """The adapter a config (fsg_executor.config.ExecutorConfig) asks for (sim: a SimWorld with the
+    configured scene dropped; a bad objects file raises fsg.sim.user_objects.ObjectsFileError
+    before anything is built)."""
     if cfg.adapter == "sim":
         return _sim_adapter(cfg)
     from .ur_rtde import URRTDEAdapter, load_gripper_driver
@@ -25,7 +21,7 @@ def make_adapter(cfg: ExecutorConfig) -> RobotAdapter:
                          gripper=load_gripper_driver(u.gripper))
 
 
-def _sim_adapter(cfg: ExecutorConfig) -> RobotAdapter:
+def _sim_adapter(cfg) -> RobotAdapter:
     from fsg.sim.scene import SimWorld
     from fsg.sim.user_objects import load_objects_file
 
