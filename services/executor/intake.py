@@ -9,6 +9,7 @@ import logging
 import queue
 import threading
 import time
+from dataclasses import dataclass, field
 
 from fsg import keys
 from fsg.geometry import GeometryError
@@ -95,18 +96,17 @@ def plan_choice(plan: GraspPlan, cfg: ExecutorConfig, hand: HandConstants) -> tu
     return choice, None
 
 
+@dataclass
 class Intake:
     """Run `loop()` in one thread; Zenoh callbacks only `put` (kind, payload) into `inbox`."""
 
-    def __init__(self, cfg: ExecutorConfig, hand: HandConstants, journal: Journal, status: StatusPublisher,
-                 runner: JobRunner, stopping: threading.Event):
-        self.cfg = cfg
-        self.hand = hand
-        self.journal = journal
-        self.status = status
-        self.runner = runner
-        self.stopping = stopping
-        self.inbox: queue.Queue = queue.Queue()
+    cfg: ExecutorConfig
+    hand: HandConstants
+    journal: Journal
+    status: StatusPublisher
+    runner: JobRunner
+    stopping: threading.Event
+    inbox: queue.Queue = field(default_factory=queue.Queue)
 
     def loop(self) -> None:
         while True:

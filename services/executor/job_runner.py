@@ -9,7 +9,7 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from fsg.primitives import PrimitiveChoice
 from fsg.schemas import ControlCommand, GraspPlan, JobState
@@ -30,22 +30,21 @@ class Job:
     cancel_reason: str | None = None
 
 
+@dataclass(eq=False)
 class JobRunner:
-    """Run `loop()` in one thread; `stopping` (set by the worker) ends it."""
+    """Run `loop()` in one thread; `stopping` (set by the worker) ends it. hand: the hand's settings
+    (its squeeze: `pressure`, `flat_pressure`, 0..1); status: set before `loop()` runs."""
 
-    def __init__(self, adapter: RobotAdapter, motion: MotionConfig, hand, status: StatusPublisher, capacity: int,
-                 stopping: threading.Event):
-        """hand: the hand's settings (its squeeze: `pressure`, `flat_pressure`, 0..1)."""
-        self.adapter = adapter
-        self.motion = motion
-        self.hand = hand
-        self.status = status
-        self.capacity = capacity
-        self.stopping = stopping
-        self.current: Job | None = None
-        self.executed: list[str] = []  # job ids whose motion started, in order (tests, metrics)
-        self._jobs: deque[Job] = deque()
-        self._cv = threading.Condition()
+    adapter: RobotAdapter
+    motion: MotionConfig
+    hand: object
+    status: StatusPublisher | None
+    capacity: int
+    stopping: threading.Event
+    current: Job | None = None
+    executed: list[str] = field(default_factory=list)  # job ids whose motion started, in order (tests, metrics)
+    _jobs: deque[Job] = field(default_factory=deque, repr=False)
+    _cv: threading.Condition = field(default_factory=threading.Condition, repr=False)
 
     # ------------------------------------------------------------------ queue
     def queue_length(self) -> int:
