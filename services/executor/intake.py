@@ -19,6 +19,7 @@ from fsg.wire import primitive_out
 from pydantic import ValidationError
 
 from .config import ExecutorConfig
+from .inbox import serve_inbox
 from .job_runner import Job, JobRunner
 from .journal import Journal
 from .status import StatusPublisher
@@ -109,17 +110,7 @@ class Intake:
     inbox: queue.Queue = field(default_factory=queue.Queue)
 
     def loop(self) -> None:
-        while True:
-            kind, payload = self.inbox.get()
-            if kind == "quit":
-                return
-            try:
-                if kind == "plan":
-                    self.on_plan(payload)
-                elif kind == "control":
-                    self.on_control(payload)
-            except Exception:  # noqa: BLE001 - the intake must survive any message
-                log.exception("error handling a %s message", kind)
+        serve_inbox(self.inbox, lambda kind, payload: {"plan": self.on_plan, "control": self.on_control}[kind](payload))
 
     def _reject(self, job_id: str, reason: str, plan_json: str | None = None) -> bool:
         """Journal the rejection (once per job id) and publish its one failed event."""

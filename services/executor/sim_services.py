@@ -14,6 +14,7 @@ import queue
 from fsg import keys
 
 from .capabilities import Camera, SimControl
+from .inbox import serve_inbox
 from .job_runner import JobRunner
 
 log = logging.getLogger("fsg.executor")
@@ -43,23 +44,20 @@ class SimServices:
         return entities
 
     def loop(self) -> None:
-        while True:
-            kind, query = self.inbox.get()
-            if kind == "quit":
-                return
+        serve_inbox(self.inbox, self._serve, "query")
+
+    def _serve(self, kind: str, query) -> None:
+        """Answer one query; an error goes back to the querier; the query is dropped in any case."""
+        try:
+            (self._serve_frame if kind == "frame" else self._serve_reset)(query)
+        except Exception as exc:  # noqa: BLE001
+            log.exception("camera query failed")
             try:
-                if kind == "frame":
-                    self._serve_frame(query)
-                elif kind == "reset":
-                    self._serve_reset(query)
-            except Exception as exc:  # noqa: BLE001
-                log.exception("camera query failed")
-                try:
-                    query.reply_err(f"error: {exc}".encode())
-                except Exception:  # noqa: BLE001
-                    pass
-            finally:
-                query.drop()
+                query.reply_err(f"error: {exc}".encode())
+            except Exception:  # noqa: BLE001
+                pass
+        finally:
+            query.drop()
 
     def _serve_frame(self, query) -> None:
         from fsg.frames import encode_frame
