@@ -28,7 +28,7 @@ from fsg.schemas import ExecutorState, JobState, dumps
 from .adapters.base import RobotAdapter
 from .capabilities import SimControl
 from .config import ExecutorConfig
-from .intake import Intake, validation_reason
+from .intake import Intake
 from .job_runner import JobRunner
 from .journal import Journal
 from .sim_services import SimServices
@@ -37,7 +37,6 @@ from .status import StatusPublisher
 log = logging.getLogger("fsg.executor")
 
 INTERRUPTED = "interrupted: the executor stopped while the job was accepted or running"
-__all__ = ["INTERRUPTED", "Worker", "validation_reason"]
 
 
 class Worker:
@@ -103,10 +102,6 @@ class Worker:
             s.declare_queryable(keys.status_all(cfg.cell), self._on_status_query),
         ]
         self._entities += self.sim.declare(s)
-
-    @staticmethod
-    def sim_reset_key(cell: str, executor_id: str) -> str:
-        return keys.sim_reset(cell, executor_id)
 
     def request_stop(self) -> None:
         """Ask `run_forever` to return (safe from a signal handler)."""
