@@ -1,4 +1,5 @@
-"""`fsg executor run|state|hand-check` and `fsg status` (registered by fsg.cli)."""
+"""`fsg executor run|state` and `fsg status` (registered by fsg.cli; `fsg executor hand-check` is a
+tool, fsg_tools.handcheck, added to these sub-commands)."""
 
 from __future__ import annotations
 
@@ -51,14 +52,7 @@ def register(subparsers) -> None:
     _zenoh_args(st, listen_default=False)
     st.set_defaults(func=_cmd_state)
 
-    hc = exsub.add_parser("hand-check", help="success rates of the sim soft hand on ground-truth labels")
-    hc.add_argument("--trials", type=int, default=10, help="trials per object class")
-    hc.add_argument("--classes", default="", help="comma-separated classes (default all five)")
-    hc.add_argument("--split", choices=["train", "test", "holdout"], default="test")
-    hc.add_argument("--arm", choices=["floating", "ur5"], default="ur5")
-    hc.add_argument("--seed", type=int, default=0)
-    hc.add_argument("--out", default=None, help="write the markdown table to this file")
-    hc.set_defaults(func=lambda a: __import__("fsg_executor.handcheck", fromlist=["x"]).main_hand_check(a))
+    ex.subcommands = exsub  # tools add theirs here (`hand-check`: fsg_tools.handcheck)
 
     ex.set_defaults(func=lambda a: (ex.print_help(), 2)[1])
 

@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "fsg.train.cli",  # fsg train / eval / export
     "fsg_inference.cli",  # fsg serve
     "fsg_executor.cli",  # fsg executor run / fsg status
+    "fsg_tools.handcheck",  # fsg executor hand-check
     "fsg.camera.cli",  # fsg camera run|export-replay|record|board / fsg calibrate
     "fsg_tools.bench.cli",  # fsg bench ...
     "fsg_tools.demo",  # fsg demo / fsg cell (make run)

@@ -43,13 +43,13 @@ def test_status_follow_prints_the_events_of_the_cell(cell):
 
 
 def test_hand_check_reports_rates_per_class():
-    from fsg_executor.handcheck import format_table, run_hand_check
+    from fsg_tools.handcheck import format_table, run_hand_check
     res = run_hand_check(trials=1, classes=("flat", "opaque"), arm="floating", progress=False)
     assert set(res) == {"flat", "opaque"} and all(r.trials == 1 for r in res.values())
     table = format_table(res, 1, "floating", "test", 1.0)
     assert "| flat |" in table and "| opaque |" in table
     recs = [t for r in res.values() for t in r.records]
     assert len(recs) == 2 and all(t.family and t.primitive in (0, 1, 2) for t in recs)
-    from fsg_executor.handcheck import format_by_family
+    from fsg_tools.handcheck import format_by_family
     fam = format_by_family(res)
     assert all(f"| {t.family} |" in fam for t in recs)

@@ -7,6 +7,9 @@ top (`label_to_world`), choose the primitive from the true height (h* = h_m = tr
 executor's job sequence through the sim adapter. Success is judged by the world exactly as for a
 job: lifted >= 10 cm, held 2 s, released into the basket. Failures of later benchmarks with
 these rates in mind can be blamed on perception, not on the hand.
+
+A tool over the executor and the simulation (docs/architecture.md): `fsg executor hand-check`,
+added to the executor's sub-commands by `register`.
 """
 
 from __future__ import annotations
@@ -57,9 +60,8 @@ def _attempt(adapter, world, spec, rng, hand, motion) -> tuple[TrialRecord, int 
     import pybullet as pb
     from fsg.primitives import select_primitive
     from fsg.sim.labels import label_to_world, scene_grasps
-
-    from .adapters.base import AdapterError
-    from .grasp_sequence import GraspFailed, GraspTarget, run_grasp
+    from fsg_executor.adapters.base import AdapterError
+    from fsg_executor.grasp_sequence import GraspFailed, GraspTarget, run_grasp
 
     with adapter.lock:
         world.remove_all()
@@ -99,13 +101,12 @@ def run_hand_check(trials: int = 10, classes=CLASSES, split: str = "test", arm: 
                    gripper_params=None) -> dict[str, ClassResult]:
     from fsg.sim.objects import object_library, objects_by_category
     from fsg.sim.scene import SimWorld
-
-    from .adapters.base import AdapterError
-    from .adapters.sim import SimAdapter
-    from .grasp_sequence import retreat
+    from fsg_executor.adapters.base import AdapterError
+    from fsg_executor.adapters.sim import SimAdapter
+    from fsg_executor.grasp_sequence import retreat
 
     if hand is None or motion is None:
-        from .config import ExecutorConfig
+        from fsg_executor.config import ExecutorConfig
         cfg = ExecutorConfig()
         hand = hand or cfg.hand  # HandSettings: the primitive constants and the squeeze
         motion = motion or cfg.motion
@@ -205,3 +206,19 @@ def main_hand_check(args) -> int:
         with open(args.out, "w") as f:
             f.write(table + "\n")
     return 0
+
+
+def register(sub) -> None:
+    """`fsg executor hand-check`, among the executor's sub-commands (fsg_executor.cli keeps them
+    in `subcommands` on its parser); nothing where the executor's commands are not there."""
+    ex = sub.choices.get("executor")
+    if ex is None:
+        return
+    hc = ex.subcommands.add_parser("hand-check", help="success rates of the sim soft hand on ground-truth labels")
+    hc.add_argument("--trials", type=int, default=10, help="trials per object class")
+    hc.add_argument("--classes", default="", help="comma-separated classes (default all five)")
+    hc.add_argument("--split", choices=["train", "test", "holdout"], default="test")
+    hc.add_argument("--arm", choices=["floating", "ur5"], default="ur5")
+    hc.add_argument("--seed", type=int, default=0)
+    hc.add_argument("--out", default=None, help="write the markdown table to this file")
+    hc.set_defaults(func=main_hand_check)
