@@ -13,7 +13,7 @@ from fsg.geometry import (
     angle_difference,
 )
 from fsg.sim.randomise import camera_pose
-from fsg.sim.scene import _plane_world_to_camera
+from fsg.sim.world_plane import plane_world_to_camera
 from fsg.view import ViewError, crop_view, metric_view, network_view
 
 RES = 0.0014
@@ -25,7 +25,7 @@ def _camera(height, tilt=0.0, az=0.0, roll=0.0, k=D435_640x480):
 
 def _view(cam, res=RES):
     k = cam.intrinsics
-    return metric_view(k, _plane_world_to_camera(cam), ((k.width - 1) / 2, (k.height - 1) / 2), res, 300)
+    return metric_view(k, plane_world_to_camera(cam), ((k.width - 1) / 2, (k.height - 1) / 2), res, 300)
 
 
 def test_straight_camera_at_native_resolution_is_the_plain_crop():
@@ -52,14 +52,14 @@ def test_table_points_land_at_the_ground_resolution(height, tilt, az, roll):
     # the view centre looks at the table point the image centre sees
     k = cam.intrinsics
     centre_table = cam.pixel_to_world((k.width - 1) / 2, (k.height - 1) / 2,
-                                      _plane_world_to_camera(cam).depth_at(k, (k.width - 1) / 2, (k.height - 1) / 2))
+                                      plane_world_to_camera(cam).depth_at(k, (k.width - 1) / 2, (k.height - 1) / 2))
     assert np.allclose(vcam.pixel_to_world(149.5, 149.5, v.camera_height_m), centre_table, atol=1e-9)
 
 
 def test_depth_warp_gives_heights_along_the_normal():
     cam = _camera(0.9, tilt=14, az=60, roll=25)
     k = cam.intrinsics
-    plane = _plane_world_to_camera(cam)
+    plane = plane_world_to_camera(cam)
     vv, uu = np.mgrid[0:k.height, 0:k.width]
     depth = plane.depth_at(k, uu, vv).astype(np.float32)  # the bare table
     v = _view(cam)

@@ -236,7 +236,7 @@ def label_to_world(grasp: PixelGrasp, height_m: float, camera: PinholeCamera,
     grasp centre minus the height (exact for the layout's camera); the world z is then `height_m`.
     """
     if table_depth_m is None:
-        from .scene import _plane_world_to_camera
+        from .world_plane import plane_world_to_camera
 
-        table_depth_m = float(_plane_world_to_camera(camera).depth_at(camera, grasp.x, grasp.y))
+        table_depth_m = float(plane_world_to_camera(camera).depth_at(camera, grasp.x, grasp.y))
     return pixel_grasp_to_world(grasp, float(table_depth_m - height_m), camera)

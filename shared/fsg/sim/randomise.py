@@ -126,7 +126,7 @@ def draw_camera(rng: np.random.Generator, draw: WorldDraw, heights=HEIGHT_RANGE_
                 presets=CAMERA_PRESETS, resolution_m: float | None = None, tries: int = 30) -> WorldDraw:
     """Camera preset, jittered intrinsics and pose, drawn until the network view fits the image."""
     from ..view import DEFAULT_GROUND_RESOLUTION_M, ViewError, metric_view
-    from .scene import _plane_world_to_camera
+    from .world_plane import plane_world_to_camera
 
     res = resolution_m or DEFAULT_GROUND_RESOLUTION_M
     last = None
@@ -143,7 +143,7 @@ def draw_camera(rng: np.random.Generator, draw: WorldDraw, heights=HEIGHT_RANGE_
                                                              d.roll_deg, d.aim_xy_m))
         k = cam.intrinsics
         try:
-            metric_view(k, _plane_world_to_camera(cam), ((k.width - 1) / 2, (k.height - 1) / 2), res, 300)
+            metric_view(k, plane_world_to_camera(cam), ((k.width - 1) / 2, (k.height - 1) / 2), res, 300)
             return d
         except ViewError as exc:
             last = exc

@@ -23,6 +23,7 @@ import pybullet as pb
 from ..geometry import CameraIntrinsics, D435_640x480, PinholeCamera, TablePlane
 from .objects import ObjectSpec, Part
 from .sensor import SensorConfig, composite_rgb, fuzzy_depth, table_texture
+from .world_plane import plane_world_to_camera
 
 WORKSPACE_HALF = 0.15
 TABLE_HALF = (0.70, 0.50, 0.025)
@@ -398,7 +399,7 @@ class SimWorld:
     @property
     def table_plane_camera(self) -> TablePlane:
         """The table plane z = 0 in the camera frame."""
-        return _plane_world_to_camera(self.camera)
+        return plane_world_to_camera(self.camera)
 
     def render(self, T_world_camera: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rgb uint8 (H, W, 3), true depth float32 m, seg int32) of one TinyRenderer pass.
@@ -449,7 +450,7 @@ class SimWorld:
             if n:
                 objs.append(VisibleObject(b, spec, n, float(height[m].max())))
         return SimFrame(rgb=rgb, depth=depth.astype(np.float32), depth_ideal=depth_ideal, seg=seg_out,
-                        camera=self.camera, table_plane=_plane_world_to_camera(self.camera), objects=objs,
+                        camera=self.camera, table_plane=plane_world_to_camera(self.camera), objects=objs,
                         static_ids=static, sensor=self.sensor)
 
     def _stereo_depth(self, rgb, depth_ideal, seg, materials, rng) -> np.ndarray:
@@ -473,7 +474,7 @@ class SimWorld:
         if not hasattr(self, "_table_depth"):
             k = self.camera.intrinsics
             vv, uu = np.mgrid[0:k.height, 0:k.width]
-            self._table_depth = _plane_world_to_camera(self.camera).depth_at(k, uu, vv).astype(np.float32)
+            self._table_depth = plane_world_to_camera(self.camera).depth_at(k, uu, vv).astype(np.float32)
         return self._table_depth
 
     def close(self) -> None:
@@ -494,15 +495,7 @@ class SimWorld:
 def table_height_image(camera: PinholeCamera, depth: np.ndarray) -> np.ndarray:
     """Height (m, float32) above the world plane z = 0 of each pixel's point at `depth` (m)."""
     vv, uu = np.mgrid[0:depth.shape[0], 0:depth.shape[1]]
-    return _plane_world_to_camera(camera).height_of(camera.deproject(uu, vv, depth)).astype(np.float32)
-
-
-def _plane_world_to_camera(camera: PinholeCamera) -> TablePlane:
-    """The world plane z = 0 expressed in the camera frame (n . p + d = 0)."""
-    R, t = camera.T_world_camera[:3, :3], camera.T_world_camera[:3, 3]
-    n_c = R.T @ np.array([0.0, 0.0, 1.0])
-    d = float(t[2])  # height of the camera above z = 0: n_w . t + 0
-    return TablePlane(tuple(n_c), d)
+    return plane_world_to_camera(camera).height_of(camera.deproject(uu, vv, depth)).astype(np.float32)
 
 
 def _part_args(p: Part):
