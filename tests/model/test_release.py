@@ -36,7 +36,7 @@ def test_release_writes_onnx_and_card(tmp_path, capsys):
     assert card["output"]["maps"] == ["quality", "cos2", "sin2", "width"]
     assert 0.0 <= card["metrics"]["grasp_accuracy"] <= 1.0 and card["metrics"]["scenes"] == 2
     assert max(card["parity_max_abs"]["real"].values()) < 1e-4
-    from fsg.model.export import sha256_file
+    from fsg.digest import sha256_file
 
     assert card["onnx_sha256"] == sha256_file(tmp_path / "models" / "ggcnn2-rgbd.onnx")
     assert "model ggcnn2-rgbd" in capsys.readouterr().out

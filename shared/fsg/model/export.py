@@ -11,7 +11,6 @@ height_logvar to [LOGVAR_MIN, LOGVAR_MAX] = [-14, 2]). The parity check covers e
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import warnings
 from pathlib import Path
@@ -24,14 +23,6 @@ from .networks import INPUT_SIZE, GGCNN2Net, build_model
 
 log = logging.getLogger(__name__)
 PARITY_TOLERANCE = 1e-4
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def export_onnx(model: GGCNN2Net, path: str | Path, opset: int = 17) -> Path:

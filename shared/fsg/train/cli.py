@@ -38,7 +38,8 @@ def _train(args) -> int:
 def _export(args) -> int:
     import numpy as np
 
-    from fsg.model.export import check_parity, export_onnx, load_checkpoint, sha256_file
+    from fsg.digest import sha256_file
+    from fsg.model.export import check_parity, export_onnx, load_checkpoint
 
     model = load_checkpoint(args.checkpoint)
     path = export_onnx(model, args.out)

@@ -58,7 +58,8 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     import torch
 
     from fsg.bench.model_bench import check_bf16
-    from fsg.model.export import check_parity, export_onnx, load_checkpoint, sha256_file
+    from fsg.digest import sha256_file
+    from fsg.model.export import check_parity, export_onnx, load_checkpoint
     from fsg.preprocess import normalise_input
 
     from .cards import base_card, write_card
