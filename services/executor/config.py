@@ -64,6 +64,9 @@ class WorkspaceSettings(BaseModel):
     y_max: float = 0.18
     z_min: float = -0.03
     z_max: float = 0.30
+    # The cell's table top is world z = 0 (README "Conventions"); a plan's `frame.table_z_m` (the
+    # table its camera saw) must agree within this tolerance, or the plan is refused.
+    table_z_tolerance: float = Field(0.02, gt=0, le=0.2)
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -80,8 +83,14 @@ class ExecutorConfig(BaseSettings):
     executor_id: str = "exec1"
     adapter: Literal["sim", "ur-rtde"] = "sim"
     queue_capacity: int = Field(4, ge=1, le=1000)
+    # Messages (plans, control) waiting for the intake thread; a plan beyond it gets one failed event.
+    inbox_capacity: int = Field(64, ge=1, le=100_000)
     journal_path: Path = Path("executor-journal.sqlite")
-    stale_plan_s: float = 0.0  # > 0: reject plans older than this (created_at), 0 = off
+    # Plans whose `created_at` is more than this many seconds old (or in the future: clock skew) are
+    # refused; 0 turns the check off. Hosts of one cell keep their clocks in step (NTP).
+    stale_plan_s: float = Field(30.0, ge=0)
+    # Finished jobs older than this are pruned from the journal at start-up (0: kept forever).
+    journal_retention_s: float = Field(7 * 24 * 3600.0, ge=0)
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     hand: HandSettings = Field(default_factory=HandSettings)
     workspace: WorkspaceSettings = Field(default_factory=WorkspaceSettings)

@@ -132,6 +132,13 @@ def retreat(adapter: RobotAdapter, cfg: MotionConfig) -> None:
     """Safe recovery after an interruption or failure: open, move straight up, home."""
     adapter.clear_stop()
     adapter.gripper_open()
+    rise_and_home(adapter, cfg)
+
+
+def rise_and_home(adapter: RobotAdapter, cfg: MotionConfig) -> None:
+    """Straight up to `safe_z` when the TCP is below it (a joint move from near the table could
+    sweep through it), then home. The executor's start-up (after a crash the arm stands wherever
+    it stopped) and `retreat`."""
     here = adapter.tcp_pose()
     if here.z < cfg.safe_z:
         adapter.move_linear(here.with_z(cfg.safe_z), cfg.move_speed)

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 from fsg import keys
@@ -51,13 +53,29 @@ def raw_job_id(payload: bytes) -> str | None:
     return None
 
 
-def check_plan(plan: GraspPlan, cfg: ExecutorConfig) -> str | None:
-    """None when the plan may run on this executor, else the reason (names the field)."""
+# Physical bounds of a plan's heights above the table (m): an object standing at most this tall
+# (the hand's reach under the transfer height); h* a few cm below the table at worst; a depth
+# reading (h_m) may be a specular spike well below the table (the primitives ignore it there),
+# but not below the floor; a spread no larger than the range itself.
+HEIGHT_MIN_M = -0.05
+MEASURED_MIN_M = -1.0
+HEIGHT_MAX_M = 0.5
+SIGMA_MAX_M = 0.5
+YAW_MAX_RAD = 8 * math.pi  # |yaw| beyond a few turns is no angle a planner meant; smaller ones wrap
+
+
+def check_plan(plan: GraspPlan, cfg: ExecutorConfig, now: float | None = None) -> str | None:
+    """None when the plan may run on this executor, else the reason (names the field and the limit).
+    Every field that moves the arm is bounded by the cell's configuration (workspace, table, hand)."""
     if plan.cell != cfg.cell:
         return f"cell: plan is for cell {plan.cell!r}, this executor serves {cfg.cell!r}"
     if plan.frame is None or plan.frame.frame_id != "world":
         return "frame: frame info missing (the grasp must be in the world frame)"
     g, ws = plan.grasp, cfg.workspace
+    tz = plan.frame.table_z_m
+    if abs(tz) > ws.table_z_tolerance:
+        return (f"frame.table_z_m: {tz:.3f} m is not the cell's table (z = 0.000 within "
+                f"{ws.table_z_tolerance:.3f} m)")
     # With the primitives the closing height comes from the heights (h*, h_m), not from the
     # depth-derived z (a specular spike may put it below the table): z is checked only for
     # plain execution, where it decides how deep the hand goes.
@@ -66,20 +84,31 @@ def check_plan(plan: GraspPlan, cfg: ExecutorConfig) -> str | None:
         lo, hi = getattr(ws, f"{axis}_min"), getattr(ws, f"{axis}_max")
         if not lo <= v <= hi:
             return f"grasp.{axis}: {v:.3f} m outside the workspace [{lo:.3f}, {hi:.3f}]"
+    if abs(g.yaw_rad) > YAW_MAX_RAD:
+        return f"grasp.yaw_rad: {g.yaw_rad:.3g} rad outside [-{YAW_MAX_RAD:.2f}, {YAW_MAX_RAD:.2f}]"
     hand = cfg.hand
     if not hand.min_width <= g.width_m <= hand.max_width:
         return (f"grasp.width_m: {g.width_m * 1000:.1f} mm outside the hand's range "
                 f"[{hand.min_width * 1000:.1f}, {hand.max_width * 1000:.1f}] mm")
-    if not (plan.heights.predicted_m >= -0.05 and plan.heights.predicted_m <= 0.5):
-        return f"heights.predicted_m: {plan.heights.predicted_m:.3f} m is not a plausible object height"
-    if cfg.stale_plan_s > 0 and time.time() - plan.created_at > cfg.stale_plan_s:
-        return f"created_at: plan is older than {cfg.stale_plan_s:.0f} s"
+    h = plan.heights
+    for name, v, lo in (("predicted_m", h.predicted_m, HEIGHT_MIN_M), ("measured_m", h.measured_m, MEASURED_MIN_M)):
+        if v is not None and not lo <= v <= HEIGHT_MAX_M:
+            return f"heights.{name}: {v:.3f} m is not a plausible object height [{lo:.3f}, {HEIGHT_MAX_M:.3f}]"
+    if h.sigma_m is not None and h.sigma_m > SIGMA_MAX_M:
+        return f"heights.sigma_m: {h.sigma_m:.3f} m above {SIGMA_MAX_M:.3f} m"
+    if cfg.stale_plan_s > 0:
+        age = (time.time() if now is None else now) - plan.created_at
+        if age > cfg.stale_plan_s:
+            return f"created_at: plan is {age:.0f} s old, older than {cfg.stale_plan_s:.0f} s"
+        if age < -cfg.stale_plan_s:
+            return f"created_at: plan is dated {-age:.0f} s in the future (clock skew > {cfg.stale_plan_s:.0f} s)"
     return None
 
 
 def plan_choice(plan: GraspPlan, cfg: ExecutorConfig, hand: HandConstants) -> tuple[PrimitiveChoice | None, str | None]:
-    """(the primitive choice, None) for a plan that may run, else (None, the reason). With the
-    primitives the closing height must lie inside the workspace's z range."""
+    """(the primitive choice, None) for a plan that may run, else (None, the reason). For plain and
+    primitive plans alike the closing height and the approach above it must lie inside the
+    workspace's z range."""
     reason = check_plan(plan, cfg)
     if reason is not None:
         return None, reason
@@ -91,15 +120,31 @@ def plan_choice(plan: GraspPlan, cfg: ExecutorConfig, hand: HandConstants) -> tu
     except GeometryError as exc:
         return None, f"invalid heights: {exc}"
     ws = cfg.workspace
-    if plan.use_primitives and not ws.z_min <= choice.close_height <= ws.z_max:
+    if not (math.isfinite(choice.close_height) and ws.z_min <= choice.close_height <= ws.z_max):
         return None, (f"heights: closing height {choice.close_height:.3f} m outside the workspace "
                       f"[{ws.z_min:.3f}, {ws.z_max:.3f}]")
+    approach = choice.close_height + cfg.motion.approach_clearance
+    if approach > ws.z_max:
+        return None, (f"heights: approach height {approach:.3f} m (closing + {cfg.motion.approach_clearance:.3f}) "
+                      f"above the workspace's z_max {ws.z_max:.3f}")
     return choice, None
+
+
+def wrapped(plan: GraspPlan) -> GraspPlan:
+    """The plan with its yaw wrapped into (-pi, pi] (the arm turns the short way)."""
+    y = plan.grasp.yaw_rad
+    if -math.pi < y <= math.pi:
+        return plan
+    yaw = math.atan2(math.sin(y), math.cos(y))
+    return plan.model_copy(update={"grasp": plan.grasp.model_copy(update={"yaw_rad": yaw})})
 
 
 @dataclass
 class Intake:
-    """Run `loop()` in one thread; Zenoh callbacks only `put` (kind, payload) into `inbox`."""
+    """Run `loop()` in one thread; Zenoh callbacks only `offer` (kind, payload) to `inbox`, which holds
+    at most `cfg.inbox_capacity` messages: a plan beyond it is refused (one failed event, "inbox
+    full") once the intake thread gets to it, a control message is always kept (a stop must arrive)
+    up to a hard cap of 4 x the capacity."""
 
     cfg: ExecutorConfig
     hand: HandConstants
@@ -108,9 +153,38 @@ class Intake:
     runner: JobRunner
     stopping: threading.Event
     inbox: queue.Queue = field(default_factory=queue.Queue)
+    overflow: deque = field(default_factory=lambda: deque(maxlen=1024))  # job ids refused while full
+
+    def offer(self, kind: str, payload: bytes) -> bool:
+        """From a Zenoh callback: queue the message, or (inbox full) note a plan's job id to refuse.
+        Never blocks, never touches the journal or the session."""
+        n, cap = self.inbox.qsize(), self.cfg.inbox_capacity
+        if (kind == "plan" and n >= cap) or n >= 4 * cap:
+            jid = raw_job_id(payload) if kind == "plan" else None
+            if jid is not None:
+                wake = not self.overflow
+                self.overflow.append(jid)
+                if wake:  # one marker wakes the loop; the loop also drains after each message
+                    self.inbox.put(("overflow", b""))
+            log.warning("inbox full (%d messages): %s dropped", n, kind)
+            return False
+        self.inbox.put((kind, payload))
+        return True
 
     def loop(self) -> None:
-        serve_inbox(self.inbox, lambda kind, payload: {"plan": self.on_plan, "control": self.on_control}[kind](payload))
+        handlers = {"plan": self.on_plan, "control": self.on_control, "overflow": self.on_overflow}
+
+        def handle(kind, payload):
+            handlers[kind](payload)
+            if self.overflow:
+                self.on_overflow(b"")
+
+        serve_inbox(self.inbox, handle)
+
+    def on_overflow(self, _payload: bytes) -> None:
+        while self.overflow:
+            jid = self.overflow.popleft()
+            self._reject(jid, f"inbox full: {self.cfg.inbox_capacity} messages were waiting for the intake")
 
     def _reject(self, job_id: str, reason: str, plan_json: str | None = None) -> bool:
         """Journal the rejection (once per job id) and publish its one failed event."""
@@ -131,6 +205,7 @@ class Intake:
             else:
                 self._reject(job_id, reason)
             return
+        plan = wrapped(plan)
         choice, reason = plan_choice(plan, self.cfg, self.hand)
         if reason is not None:
             if not self._reject(plan.job_id, reason, plan.model_dump_json()):

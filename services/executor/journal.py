@@ -6,6 +6,12 @@ the row and is ignored. A job accepted but not finished when the executor starts
 interrupted (crash, SIGKILL, power loss): `recover()` marks it failed "interrupted" and it is
 never executed. The journal also holds each job's last status sequence number, so events after
 a restart continue the job's sequence.
+
+Durability: WAL with `synchronous=FULL`, so a write that returned is on disk before the call
+returns (it survives SIGKILL and, as far as the disk honours fsync, power loss): a job accepted
+before a power cut is never run twice. Finished jobs older than the retention period are pruned
+(`prune`, at the executor's start-up); a duplicate of a pruned job id would be taken as new, so
+the retention must be longer than any plan's life (plans older than `stale_plan_s` are refused).
 """
 
 from __future__ import annotations
@@ -46,7 +52,7 @@ class JobRecord:
 
 
 class Journal:
-    """Thread-safe; every write is committed before the call returns (durable across SIGKILL)."""
+    """Thread-safe; every write is committed and synced (synchronous=FULL) before the call returns."""
 
     def __init__(self, path: str | Path, executor_id: str | None = None):
         self.path = Path(path)
@@ -56,7 +62,7 @@ class Journal:
         self._lock = threading.Lock()
         self._db = sqlite3.connect(str(path), check_same_thread=False, isolation_level=None, timeout=10)
         self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
+        self._db.execute("PRAGMA synchronous=FULL")
         self._db.execute(_SCHEMA)
 
     def close(self) -> None:
@@ -121,6 +127,18 @@ class Journal:
             rows = self._db.execute("SELECT job_id, state, reason, accepted_at, finished_at, last_seq FROM jobs "
                                     "WHERE finished_at IS NULL ORDER BY accepted_at").fetchall()
         return [JobRecord(*r) for r in rows]
+
+    def prune(self, older_than_s: float, keep_max: int = 100_000, now: float | None = None) -> int:
+        """Delete finished jobs that finished more than `older_than_s` s ago, and the oldest finished
+        ones beyond `keep_max` rows; unfinished jobs always stay. Returns the rows deleted."""
+        cutoff = (time.time() if now is None else now) - older_than_s
+        with self._lock:
+            n = self._db.execute("DELETE FROM jobs WHERE finished_at IS NOT NULL AND finished_at < ?",
+                                 (cutoff,)).rowcount
+            n += self._db.execute(
+                "DELETE FROM jobs WHERE job_id IN (SELECT job_id FROM jobs WHERE finished_at IS NOT NULL "
+                "ORDER BY finished_at DESC LIMIT -1 OFFSET ?)", (keep_max,)).rowcount
+        return n
 
     def count(self) -> int:
         with self._lock:

@@ -28,6 +28,7 @@ from fsg.schemas import ExecutorState, JobState, dumps
 from .adapters.base import RobotAdapter
 from .capabilities import SimControl
 from .config import ExecutorConfig
+from .grasp_sequence import rise_and_home
 from .intake import Intake
 from .job_runner import JobRunner
 from .journal import Journal
@@ -77,7 +78,11 @@ class Worker:
         self.intake = Intake(cfg, self.hand, self.journal, self.status, self.runner, self._stopping)
         self.adapter.connect()
         self.adapter.clear_stop()
-        self.adapter.home()
+        rise_and_home(self.adapter, self.motion)  # after a crash the arm may stand near the table
+        if cfg.journal_retention_s > 0:
+            pruned = self.journal.prune(cfg.journal_retention_s)
+            if pruned:
+                log.info("journal: %d finished jobs older than %.0f s pruned", pruned, cfg.journal_retention_s)
         self.session = self.status.session = zenoh.open(cfg.zenoh.to_zenoh_config())
         self._recover()
         self._declare_entities(self.session)
@@ -94,10 +99,10 @@ class Worker:
         return self
 
     def _declare_entities(self, s) -> None:
-        cfg, inbox = self.config, self.intake.inbox
+        cfg, offer = self.config, self.intake.offer
         self._entities += [
-            s.declare_subscriber(keys.plans(cfg.cell), lambda smp: inbox.put(("plan", smp.payload.to_bytes()))),
-            s.declare_subscriber(keys.control(cfg.cell), lambda smp: inbox.put(("control", smp.payload.to_bytes()))),
+            s.declare_subscriber(keys.plans(cfg.cell), lambda smp: offer("plan", smp.payload.to_bytes())),
+            s.declare_subscriber(keys.control(cfg.cell), lambda smp: offer("control", smp.payload.to_bytes())),
             s.declare_queryable(keys.executor_state(cfg.cell, cfg.executor_id), self._on_state_query),
             s.declare_queryable(keys.status_all(cfg.cell), self._on_status_query),
         ]

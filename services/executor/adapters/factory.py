@@ -18,7 +18,7 @@ def make_adapter(cfg) -> RobotAdapter:
     u = cfg.ur
     return URRTDEAdapter(u.host, base_xyz=(u.base_x, u.base_y, u.base_z), base_yaw=u.base_yaw,
                          tcp_offset_z=u.tcp_offset_z, acceleration=u.acceleration,
-                         gripper=load_gripper_driver(u.gripper))
+                         gripper=load_gripper_driver(u.gripper), tcp_limits=u.tcp_limits())
 
 
 def _sim_adapter(cfg) -> RobotAdapter:

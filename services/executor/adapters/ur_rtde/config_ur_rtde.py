@@ -17,3 +17,15 @@ class URSettings(BaseModel):
     tcp_offset_z: float = 0.121  # flange to fingertips of the soft hand, m (set on the robot as TCP)
     acceleration: float = 0.5
     gripper: str = "none"  # "none" (no hand attached) or "module:Class" of a GripperDriver
+    # The adapter's own TCP box (world frame, m), a second line behind the plan checks
+    # (ur_rtde_adapter.TCP_LIMITS): a target outside it is refused before it reaches the robot.
+    limit_x_min: float = -0.45
+    limit_x_max: float = 0.45
+    limit_y_min: float = -0.45
+    limit_y_max: float = 0.65
+    limit_z_min: float = -0.03
+    limit_z_max: float = 0.70
+
+    def tcp_limits(self) -> tuple:
+        return ((self.limit_x_min, self.limit_x_max), (self.limit_y_min, self.limit_y_max),
+                (self.limit_z_min, self.limit_z_max))

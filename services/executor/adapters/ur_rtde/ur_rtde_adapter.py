@@ -37,6 +37,10 @@ from ..base import (
 
 # Home joints (rad) of the cell's UR5: arm raised behind the base, out of the camera's view.
 HOME_Q = (3.1, -1.2, 0.3, -0.7, -1.5708, 0.0)
+# The adapter's own box of TCP targets (world frame, m): ((x_min, x_max), (y_min, y_max), (z_min,
+# z_max)), wider than the executor's workspace (it holds the basket and the transfer heights); a
+# second line behind the executor's plan checks: a moveL outside it is refused before it is sent.
+TCP_LIMITS = ((-0.45, 0.45), (-0.45, 0.65), (-0.03, 0.70))
 
 
 class GripperDriver(abc.ABC):
@@ -128,7 +132,7 @@ class URRTDEAdapter(RobotAdapter):
     def __init__(self, host: str, *, base_xyz=(-0.50, 0.0, 0.0), base_yaw: float = math.pi,
                  tcp_offset_z: float = 0.121, acceleration: float = 0.5, gripper: GripperDriver | None = None,
                  home_q=HOME_Q, home_speed: float = 0.5, poll_s: float = 0.008, reach_tol: float = 0.002,
-                 gripper_settle_s: float = 0.6,
+                 gripper_settle_s: float = 0.6, tcp_limits=TCP_LIMITS,
                  control_factory: Callable | None = None, receive_factory: Callable | None = None):
         super().__init__()
         self.host = host
@@ -142,6 +146,7 @@ class URRTDEAdapter(RobotAdapter):
         self.poll_s = poll_s
         self.reach_tol = reach_tol
         self.gripper_settle_s = gripper_settle_s
+        self.tcp_limits = tuple((float(lo), float(hi)) for lo, hi in tcp_limits)
         self._control_factory = control_factory
         self._receive_factory = receive_factory
         self.rtde_c = None
@@ -233,6 +238,10 @@ class URRTDEAdapter(RobotAdapter):
     def move_linear(self, pose: TcpPose, speed: float) -> None:
         if not (math.isfinite(speed) and 0 < speed <= 3.0):
             raise AdapterError(f"speed must be in (0, 3] m/s, got {speed}")
+        for axis, v, (lo, hi) in zip("xyz", (pose.x, pose.y, pose.z), self.tcp_limits):
+            if not lo <= v <= hi:
+                raise AdapterError(f"moveL target {axis} = {v:.3f} m outside the UR adapter's limits "
+                                   f"[{lo:.3f}, {hi:.3f}] (FSG_EXECUTOR_UR__LIMIT_{axis.upper()}_MIN/_MAX)")
         self._need()
         self.motion_count += 1
         target = self.to_base(pose)
