@@ -9,7 +9,8 @@ import pytest
 def random_models(tmp_path_factory) -> Path:
     """Random-weight models of the shipped interface, exported at test time (not a fake)."""
     pytest.importorskip("torch")
-    from fsg.model.export import export_random_model, sha256_file
+    from fsg.digest import sha256_file
+    from fsg.model.export import export_random_model
     from fsg.train.cards import base_card, write_card
 
     d = tmp_path_factory.mktemp("models")

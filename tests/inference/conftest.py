@@ -28,7 +28,7 @@ T_WORLD_CAMERA = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 1.0], [0, 0, 0, 1]]
 
 def write_card(models_dir: Path, name: str, version: str = "random-test") -> None:
     """The card of the release tooling (fsg.train.cards.base_card) for a test-time export."""
-    from fsg.model.export import sha256_file
+    from fsg.digest import sha256_file
     from fsg.train.cards import base_card
     from fsg.train.cards import write_card as _write
 
