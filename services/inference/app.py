@@ -9,7 +9,8 @@ work of a request runs in a bounded worker pool so the event loop stays free; at
 
 The rooms (FastAPI's full-stack template's shape; docs/architecture.md): settings.py (the
 configuration), state.py and deps.py (what handlers depend on), middleware.py, handlers.py,
-routes/grasp.py and routes/ops.py; pipeline.py is the work of one request.
+routes/grasp.py, routes/ops.py, routes/docs.py (offline /docs, /redoc) and routes/ui.py (the
+operator's page /ui); pipeline.py is the work of one request.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from fastapi import FastAPI
 from .handlers import add_exception_handlers
 from .logs import setup_logging
 from .middleware import ServiceMiddleware
-from .routes import grasp, ops
+from .routes import docs, grasp, ops, ui
 from .settings import Settings
 from .state import ServiceState
 
@@ -38,9 +39,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            ui.close(app)
             state.stop()
 
     app = FastAPI(title="FSG inference service", version=fsg.__version__, lifespan=lifespan,
+                  docs_url=None, redoc_url=None,  # offline ones: routes/docs.py
                   description="Grasp detection for fuzzy-depth objects (FSG). Errors: "
                               '{"error": {"code", "message", "field"}}.')
     app.state.fsg = state
@@ -48,4 +51,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     add_exception_handlers(app)
     app.include_router(grasp.router(settings))
     app.include_router(ops.router)
+    docs.install(app)
+    ui.install(app)  # the operator's page /ui (routes/ui.py)
     return app

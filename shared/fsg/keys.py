@@ -69,6 +69,11 @@ def camera_frame(cell: str, camera_id: str) -> str:
     return f"fsg/{segment(cell, 'cell')}/camera/{segment(camera_id, 'camera_id')}/frame"
 
 
+def camera_frame_all(cell: str = DEFAULT_CELL) -> str:
+    """Wildcard over the frame queryables of every camera of the cell."""
+    return f"fsg/{segment(cell, 'cell')}/camera/*/frame"
+
+
 def executor_id_from_liveliness_key(key: str) -> str:
     """The executor id of a `fsg/<cell>/executor/<executor_id>` liveliness key."""
     parts = str(key).split("/")
