@@ -3,7 +3,6 @@ JSON access-log line per request (plain ASGI, so it also sees what the routes ne
 
 from __future__ import annotations
 
-import hmac
 import logging
 import re
 import time
@@ -11,13 +10,13 @@ import uuid
 
 from fastapi.responses import JSONResponse
 
-from .errors import ApiError
 from .logs import request_id_var
 from .state import ServiceState
 
 log = logging.getLogger("fsg_inference")
 _ID = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
-OPEN_PATHS = {"/healthz", "/readyz", "/metrics", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc"}
+# never need a key (fsg_inference.auth decides /healthz, /readyz, /metrics and the docs first)
+OPEN_PATHS = {"/healthz", "/readyz"}
 KNOWN_ROUTES = {"/grasp", "/v1/grasp", "/healthz", "/readyz", "/metrics", "/v1/models", "/openapi.json", "/docs"}
 class ServiceMiddleware:
     """Request id, API key, in-flight gauge, request metrics and one JSON access-log line."""
@@ -50,13 +49,10 @@ class ServiceMiddleware:
 
         st.metrics.in_flight.inc()
         try:
-            key = st.settings.api_key
-            if key and path not in OPEN_PATHS:
-                given = headers.get(b"x-api-key", b"")
-                if not hmac.compare_digest(given, key.encode()):
-                    err = ApiError(401, "unauthorized", "missing or wrong API key (header X-API-Key)", "X-API-Key")
-                    resp = JSONResponse(err.body(), status_code=401, headers={"WWW-Authenticate": "ApiKey"})
-                    return await resp(scope, receive, send_wrapper)
+            err = st.auth.check(path, scope.get("query_string", b""), headers, path in OPEN_PATHS)
+            if err is not None:  # 401 no / wrong key, 403 the key lacks the route's scope (fsg_inference.auth)
+                resp = JSONResponse(err.body(), status_code=err.status, headers=err.headers)
+                return await resp(scope, receive, send_wrapper)
             await self.app(scope, receive, send_wrapper)
         finally:
             dt = time.perf_counter() - t0

@@ -58,8 +58,19 @@ class Settings(BaseSettings):
     max_pixels: int = Field(default=4096 * 4096, gt=0)  # per image, read from the header before decoding
     max_camera_json_bytes: int = Field(default=64 * 1024, gt=0)
     max_streams: int = Field(default=64, ge=1)  # temporal-filter states kept (least recently used dropped)
+    # total memory of the temporal-filter states (MiB); least recently used streams dropped beyond it
+    stream_state_mb: float = Field(default=256.0, gt=0)
+    # a request's whole body must arrive within this many seconds (else 408); only then does it take
+    # a queue slot, so a slow upload never holds one
+    body_timeout_s: float = Field(default=30.0, gt=0)
 
-    api_key: str | None = None  # when set, every route but /healthz, /readyz needs header X-API-Key
+    # API keys (fsg_inference.auth): when any is set, every route but /healthz, /readyz needs header
+    # X-API-Key with the route's scope: read (grasp, models, docs), execute (execute=true), metrics.
+    api_key: str | None = None  # one plain key with every scope
+    api_keys: str | None = None  # JSON list of {"name", "sha256" (hex of the key), "scopes"}
+    api_keys_file: Path | None = None  # the same JSON in a file (a Docker secret)
+    open_docs: bool = False  # /docs, /redoc and /openapi.json without a key
+    open_metrics: bool = False  # /metrics without a key
 
     # Zenoh (execute=true publishes a GraspPlan on fsg/<cell>/plans).
     execute_enabled: bool = True
@@ -68,6 +79,9 @@ class Settings(BaseSettings):
     zenoh_connect: CsvList = Field(default_factory=list)
     zenoh_listen: CsvList = Field(default_factory=list)
     zenoh_multicast_scouting: bool = False
+    # A Zenoh JSON5 config file (TLS, user/password authentication: fsg.zenoh_config); the explicit
+    # settings above are applied over it.
+    zenoh_config: Path | None = None
 
     log_json: bool = True
     log_level: str = "INFO"
@@ -81,6 +95,13 @@ class Settings(BaseSettings):
     @classmethod
     def _lower(cls, v):
         return v.strip().lower() if isinstance(v, str) else v
+
+    @model_validator(mode="after")
+    def _keys(self):
+        from .auth import load_keys
+
+        load_keys(self)  # ValueError naming FSG_API_KEYS[...] / FSG_API_KEYS_FILE
+        return self
 
     @model_validator(mode="after")
     def _runtime(self):

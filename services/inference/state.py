@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
+from .auth import Auth
 from .metrics import Metrics
 from .model_registry import ModelRegistry
 from .pipeline import TemporalFilters
@@ -20,6 +21,7 @@ class ServiceState:
     def __init__(self, settings: Settings):
         self.settings = settings
         self.metrics = Metrics()
+        self.auth = Auth(settings)
         self.registry = ModelRegistry(settings.models_dir, settings.models, settings.intra_op_threads,
                                       settings.verify_sha256, settings.warmup_runs, settings.provider,
                                       settings.precision, settings.openvino_device, settings.openvino_streams)
@@ -53,13 +55,16 @@ class ServiceState:
             self.publisher.close()
         self.registry.close()
 
-    def readiness(self) -> dict:
+    def readiness(self, detail: bool = True) -> dict:
+        """Ready or not and why. `detail` False (a caller without a key where keys are set): states
+        only, each internal error message replaced by "error"."""
         reg = self.registry
+        err = self.publisher.error if self.publisher else None
         zen = {"enabled": self.settings.execute_enabled,
                "connected": bool(self.publisher and self.publisher.connected),
-               "error": self.publisher.error if self.publisher else None}
+               "error": err if detail or err is None else "error"}
         ready = reg.ready and (not zen["enabled"] or zen["connected"])
         return {"ready": ready, "models_loaded": reg.loaded.is_set(),
                 "models": {n: {"warm": m.warm, "version": m.card.version, "provider": m.provider,
                                "precision": m.precision} for n, m in reg.models.items()},
-                "model_errors": reg.errors, "zenoh": zen}
+                "model_errors": reg.errors if detail else {n: "error" for n in reg.errors}, "zenoh": zen}

@@ -1,9 +1,10 @@
 """Operations routes: GET /healthz (liveness), /readyz (models loaded and warm; Zenoh connected when
-execute is enabled), /metrics (Prometheus), /v1/models (the served models' cards)."""
+execute is enabled; error messages only for a caller with a key where keys are set), /metrics
+(Prometheus; scope `metrics`), /v1/models (the served models' cards)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, Response
 
 from ..deps import StateDep
@@ -18,8 +19,10 @@ async def healthz():
 
 @router.get("/readyz", summary="readiness: models loaded and warm; Zenoh connected when execute is enabled",
             responses={503: {"description": "not ready"}})
-async def readyz(state: StateDep):
-    r = state.readiness()
+async def readyz(request: Request, state: StateDep):
+    # internal error messages only for a caller with a valid key (or where no keys are set)
+    detail = not state.auth.enabled or state.auth.principal(dict(request.scope.get("headers") or [])) is not None
+    r = state.readiness(detail)
     state.metrics.models_ready.set(1 if state.registry.ready else 0)
     return JSONResponse(r, status_code=200 if r["ready"] else 503)
 
