@@ -56,7 +56,8 @@ function drawGrasps() {
   const g = c.getContext("2d");
   g.clearRect(0, 0, c.width, c.height);
   const a = state.answer;
-  if (!a || a.frameSeq !== state.frameSeq) return;
+  if (!a) return;
+  const older = a.frameSeq !== state.frameSeq;  // planned on an earlier frame: dashed
   const lw = Math.max(2, f.width / 320);
   for (const gr of a.grasps.slice().reverse()) {
     const p = gr.pixel, w = Math.max(p.width_px, 2), ang = p.angle_rad;
@@ -65,6 +66,7 @@ function drawGrasps() {
     g.save();
     g.lineWidth = top ? 2 * lw : lw;
     g.strokeStyle = top ? "#00ff66" : "#ffb300";
+    if (older) g.setLineDash([3 * lw, 3 * lw]);
     g.beginPath();  // the grasp rectangle: closing line w, jaws 2j
     const pts = [[-w / 2, -j], [w / 2, -j], [w / 2, j], [-w / 2, j]].map(([s, t]) => [p.x + ux * s + vx * t, p.y + uy * s + vy * t]);
     g.moveTo(pts[0][0], pts[0][1]); for (const q of pts.slice(1)) g.lineTo(q[0], q[1]); g.closePath(); g.stroke();
