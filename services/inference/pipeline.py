@@ -75,10 +75,14 @@ PLANE_REFIT_FRAMES = 30
 
 
 class TemporalFilters:
-    """One StreamState per stream id (least recently used evicted), each with a lock."""
+    """One StreamState per stream id, each with a lock; least recently used streams are evicted
+    beyond `max_streams` or beyond `max_bytes` of filter state in all (a stream's state is its
+    frame's float32 depth and int32 age: 8 bytes a pixel). A stream whose own state exceeds the cap
+    is not kept between frames."""
 
-    def __init__(self, max_streams: int = 64):
+    def __init__(self, max_streams: int = 64, max_bytes: int = 256 * 2**20):
         self.max_streams = max_streams
+        self.max_bytes = max_bytes
         self._streams: OrderedDict[str, StreamState] = OrderedDict()
         self._lock = threading.Lock()
 
@@ -93,6 +97,34 @@ class TemporalFilters:
             else:
                 self._streams.move_to_end(stream)
             return st
+
+    @staticmethod
+    def _nbytes(st: StreamState) -> int:
+        t = st.temporal
+        return sum(a.nbytes for a in (t._state, t._age) if a is not None)
+
+    def nbytes(self) -> int:
+        """The filter state kept, in bytes."""
+        with self._lock:
+            return sum(self._nbytes(st) for st in self._streams.values())
+
+    def __len__(self) -> int:
+        return len(self._streams)
+
+    def account(self, stream: str) -> None:
+        """After a frame of `stream` was filtered (its lock held): evict the least recently used
+        other streams until the total is within `max_bytes`; drop this stream's state if it alone is
+        larger."""
+        with self._lock:
+            st = self._streams.get(stream)
+            if st is not None and self._nbytes(st) > self.max_bytes:
+                st.temporal.reset()
+            total = sum(self._nbytes(s) for s in self._streams.values())
+            for sid in list(self._streams):
+                if total <= self.max_bytes:
+                    break
+                if sid != stream:
+                    total -= self._nbytes(self._streams.pop(sid))
 
 
 def _intrinsics(cam: CameraInfo, width: int, height: int) -> CameraIntrinsics:
@@ -195,6 +227,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
                 st = filters.get(req.stream)
                 with st.lock:
                     d = st.temporal(depth)
+                    filters.account(req.stream)
                     plane = _stream_plane(st, cam, d, k)
             else:
                 d = depth

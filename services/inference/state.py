@@ -25,10 +25,11 @@ class ServiceState:
         self.registry = ModelRegistry(settings.models_dir, settings.models, settings.intra_op_threads,
                                       settings.verify_sha256, settings.warmup_runs, settings.provider,
                                       settings.precision, settings.openvino_device, settings.openvino_streams)
-        self.filters = TemporalFilters(settings.max_streams)
+        self.filters = TemporalFilters(settings.max_streams, int(settings.stream_state_mb * 2**20))
         self.pool: ThreadPoolExecutor | None = None
         self.publisher: PlanPublisher | None = None
-        self.admitted = 0
+        self.admitted = 0  # requests holding a queue slot (body read, waiting for or in the pool)
+        self.uploading = 0  # bodies being read (no slot yet)
         self._loader: threading.Thread | None = None
 
     def start(self) -> None:

@@ -124,30 +124,61 @@ def test_concurrent_requests_queue_and_loop_stays_free(make_server, scene):
 
 
 def test_full_queue_answers_503_with_retry_after(make_server, scene):
-    """workers=1, queue_size=0: a slow upload holds the only slot; the next request gets 503."""
+    """workers=1, queue_size=0: a request waiting for the (blocked) worker holds the only slot; the
+    next one gets 503. (Issue 16: a slot is taken only once the body is read, so the request that
+    holds it here is a whole one, not a slow upload as before.)"""
     srv = make_server(workers=1, queue_size=0)
-    host, port = srv.url.removeprefix("http://").split(":")
-    with socket.create_connection((host, int(port)), timeout=10) as s:
-        s.sendall(b"POST /grasp HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
-                  b"Content-Length: 100000\r\n\r\n--b\r\n")
+    st = srv.app.state.fsg
+    gate = threading.Event()
+    st.pool.submit(gate.wait, 30)  # the only worker is busy
+    files = files_for(scene["rgb_png"], scene["depth_png"], scene["camera"])
+    first: list = []
+    t = threading.Thread(target=lambda: first.append(httpx.post(srv.url + "/grasp", files=files, timeout=60)))
+    t.start()
+    try:
         t0 = time.time()
         while metric(httpx.get(srv.url + "/metrics", timeout=10).text, "fsg_grasp_queue_depth") < 1:
             assert time.time() - t0 < 10
             time.sleep(0.01)
-        r = httpx.post(srv.url + "/grasp", files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]),
-                       timeout=30)
+        r = httpx.post(srv.url + "/grasp", files=files, timeout=30)
         assert r.status_code == 503, r.text
         assert r.json()["error"]["code"] == "overloaded" and int(r.headers["retry-after"]) >= 1
         assert metric(httpx.get(srv.url + "/metrics", timeout=10).text, "fsg_grasp_rejected_total") == 1
-    # the slot is released when the slow client goes away
-    t0 = time.time()
-    while True:
-        r = httpx.post(srv.url + "/grasp", files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]),
-                       timeout=30)
-        if r.status_code == 200:
-            break
-        assert time.time() - t0 < 10, r.text
-        time.sleep(0.05)
+    finally:
+        gate.set()
+        t.join()
+    assert first[0].status_code == 200  # the slot's holder is served once the worker is free
+    assert httpx.post(srv.url + "/grasp", files=files, timeout=30).status_code == 200
+    srv.stop()
+
+
+def _slow_upload(url: str) -> socket.socket:
+    """A client that sends the headers and the first bytes of a 100 kB body, then nothing."""
+    host, port = url.removeprefix("http://").split(":")
+    s = socket.create_connection((host, int(port)), timeout=10)
+    s.sendall(b"POST /grasp HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+              b"Content-Length: 100000\r\n\r\n--b\r\n")
+    return s
+
+
+def test_slow_uploads_hold_no_slot_and_time_out_with_408(make_server, scene):
+    srv = make_server(workers=1, queue_size=0, body_timeout_s=2.0)
+    files = files_for(scene["rgb_png"], scene["depth_png"], scene["camera"])
+    slow = [_slow_upload(srv.url) for _ in range(3)]
+    try:
+        time.sleep(0.3)
+        t0 = time.time()
+        r = httpx.post(srv.url + "/grasp", files=files, timeout=30)  # served while three uploads dawdle
+        assert r.status_code == 200, r.text
+        assert time.time() - t0 < 1.9
+        for s in slow:
+            s.settimeout(10)
+            head = s.recv(4096).decode("latin-1")
+            assert head.startswith("HTTP/1.1 408"), head
+            assert '"field":"body"' in head.replace(" ", "") and "2 s" in head
+    finally:
+        for s in slow:
+            s.close()
     srv.stop()
 
 

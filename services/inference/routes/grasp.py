@@ -2,8 +2,9 @@
 with execute=true the top grasp published as a GraspPlan on Zenoh (docs/architecture.md follows
 one such request from the upload to the executor's final status event).
 
-The handler admits the request (model served, execute possible, content type and length, queue
-room), reads the multipart parts, and runs the pipeline (fsg_inference.pipeline) in the worker
+The handler checks the request (model served, execute possible, content type and length), reads
+the multipart parts (whole within FSG_BODY_TIMEOUT_S, else 408, without holding a queue slot), then
+takes a queue slot (or 503) and runs the pipeline (fsg_inference.pipeline) in the worker
 pool so the event loop stays free. The answer is the pydantic model's dump as JSON.
 """
 
@@ -40,6 +41,8 @@ RESPONSES = {
     200: {"model": GraspResponse, "description": "ranked grasps"},
     400: {**_ERR, "description": "malformed request"},
     401: {**_ERR, "description": "API key missing or wrong"},
+    403: {**_ERR, "description": "the API key lacks the scope (execute=true needs `execute`)"},
+    408: {**_ERR, "description": "the body did not arrive within FSG_BODY_TIMEOUT_S"},
     413: {**_ERR, "description": "upload or image too large"},
     415: {**_ERR, "description": "not multipart/form-data"},
     422: {**_ERR, "description": "invalid field (named in error.field)"},
@@ -113,6 +116,29 @@ async def _read_frame_parts(request: Request, boundary: bytes, max_bytes: int) -
     return parts
 
 
+def max_uploads(s: Settings) -> int:
+    """Uploads read at once (each up to max_upload_bytes): 4 per queue slot, at least 8."""
+    return max(8, 4 * (s.workers + s.queue_size))
+
+
+async def _read_body(state: ServiceState, request: Request, boundary: bytes) -> dict:
+    """The parts of a body that arrives whole within `body_timeout_s` (else 408), read without a
+    queue slot; at most `max_uploads` bodies are read at once (else 503)."""
+    s = state.settings
+    if state.uploading >= max_uploads(s):
+        state.metrics.rejected.inc()
+        raise ApiError(503, "overloaded", f"server busy: {state.uploading} uploads in progress", None,
+                       {"Retry-After": str(s.retry_after_s)})
+    state.uploading += 1
+    try:
+        return await asyncio.wait_for(_read_frame_parts(request, boundary, s.max_upload_bytes), s.body_timeout_s)
+    except TimeoutError:
+        raise ApiError(408, "body_timeout", f"body: the upload did not arrive whole within {s.body_timeout_s:g} s",
+                       "body", {"Connection": "close"}) from None
+    finally:
+        state.uploading -= 1
+
+
 def _work(state: ServiceState, req: GraspRequest, lm, rid: str, t_start: float) -> GraspResult:
     """Worker-thread part of a request: the pipeline, then the Zenoh publish of the plan."""
     s = state.settings
@@ -154,14 +180,14 @@ def router(settings: Settings) -> APIRouter:
         lm = _check_model_and_execute(state, model, execute)
         boundary = check_content_type(request.headers.get("content-type"))
         check_content_length(request.headers.get("content-length"), s.max_upload_bytes)
-        if state.admitted >= s.workers + s.queue_size:
+        parts = await _read_body(state, request, boundary)
+        if state.admitted >= s.workers + s.queue_size:  # a slot only for a body that arrived whole
             state.metrics.rejected.inc()
             raise ApiError(503, "overloaded", f"server busy: {state.admitted} requests queued", None,
                            {"Retry-After": str(s.retry_after_s)})
         state.admitted += 1
         state.metrics.queue_depth.set(state.admitted)
         try:
-            parts = await _read_frame_parts(request, boundary, s.max_upload_bytes)
             req = GraspRequest(parts["rgb"].data, parts["depth"].data, parts["camera"].data, top_k, roi,
                                overlay, execute, stream)
             rid = request.scope.get("state", {}).get("request_id") or uuid.uuid4().hex
