@@ -23,17 +23,20 @@ from .grasp_sequence import MotionConfig
 
 class ZenohSettings(BaseModel):
     """One Zenoh session: a peer listening on loopback (no router needed), or a client of a
-    router (`mode="client"`, `connect=[router endpoint]`). Multicast scouting off by default."""
+    router (`mode="client"`, `connect=[router endpoint]`). Multicast scouting off by default.
+    `config`: a Zenoh JSON5 file (TLS, `transport.auth.usrpwd` credentials; README "Security"),
+    the settings above applied over it; unset: $FSG_ZENOH_CONFIG if set (fsg.zenoh_config)."""
 
     mode: Literal["peer", "client"] = "peer"
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
     connect: list[str] = Field(default_factory=list)
     multicast_scouting: bool = False
+    config: Path | None = None
 
     def to_zenoh_config(self):
         """The zenoh.Config (fsg.zenoh_config): a client listens on nothing, a peer on `listen`."""
         return zenoh_config(self.mode, self.connect, self.listen if self.mode == "peer" else None,
-                            self.multicast_scouting)
+                            self.multicast_scouting, self.config)
 
 
 @pydantic_dataclass(frozen=True)

@@ -16,10 +16,11 @@ class PlanPublisher:
     """Owns one Zenoh session and a publisher on the cell's plans key; thread-safe `publish`."""
 
     def __init__(self, cell: str, mode: str = "peer", connect: list[str] | None = None,
-                 listen: list[str] | None = None, multicast_scouting: bool = False):
+                 listen: list[str] | None = None, multicast_scouting: bool = False, config_file=None):
         self.cell = cell
         self.key = keys.plans(cell)
         self._conf = (mode, connect or [], listen or [], multicast_scouting)
+        self.config_file = config_file  # a Zenoh JSON5 file (credentials, TLS), the settings over it
         self._session = None
         self._pub = None
         self._lock = threading.Lock()
@@ -30,7 +31,8 @@ class PlanPublisher:
 
         try:
             mode, connect, listen, scouting = self._conf  # empty endpoint lists: Zenoh's defaults
-            self._session = zenoh.open(zenoh_config(mode, connect or None, listen or None, scouting))
+            self._session = zenoh.open(zenoh_config(mode, connect or None, listen or None, scouting,
+                                                  self.config_file))
             self._pub = self._session.declare_publisher(self.key)
             self.error = None
             log.info("zenoh session open", extra={"key": self.key})

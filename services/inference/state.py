@@ -44,7 +44,7 @@ class ServiceState:
         self._loader.start()
         if s.execute_enabled:
             self.publisher = PlanPublisher(s.cell, s.zenoh_mode, s.zenoh_connect, s.zenoh_listen,
-                                           s.zenoh_multicast_scouting)
+                                           s.zenoh_multicast_scouting, s.zenoh_config)
             self.publisher.open()
 
     def stop(self) -> None:

@@ -1,0 +1,124 @@
+"""The shipped router configuration (deploy/zenoh/router.json5: user/password authentication and
+access control) run as an in-process router on loopback with real Zenoh clients (issue 16): an
+unauthenticated or wrongly authenticated client cannot connect, so its plans and stops never reach
+the executor; the service's and the cell software's credentials may put plans and control; only
+the executor's may put status; everyone authenticated follows the jobs."""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+from fsg import keys
+from fsg.net import free_port
+from fsg.schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights
+from fsg.zenoh_config import ZenohConfigError, zenoh_config
+
+from .fake_adapter import FakeAdapter
+
+zenoh = pytest.importorskip("zenoh")
+ROUTER = Path(__file__).resolve().parents[2] / "deploy" / "zenoh" / "router.json5"
+USERS = {"inference": "pw-inference-1", "executor": "pw-executor-2", "cell": "pw-cell-3"}
+
+
+def plan() -> GraspPlan:
+    return GraspPlan(job_id=uuid.uuid4().hex, grasp=PlanGrasp(x=0.02, y=-0.03, z=0.05, yaw_rad=0.3, width_m=0.06),
+                     heights=PlanHeights(predicted_m=0.05, measured_m=0.05), frame=FrameInfo())
+
+
+@pytest.fixture(scope="module")
+def acl_cell(tmp_path_factory):
+    from fsg_executor.client import ExecutorClient
+    from fsg_executor.config import ExecutorConfig, ZenohSettings
+    from fsg_executor.grasp_sequence import MotionConfig
+    from fsg_executor.worker import Worker
+
+    tmp = tmp_path_factory.mktemp("acl")
+    (tmp / "credentials").write_text("".join(f"{u}:{p}\n" for u, p in USERS.items()))
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    text = ROUTER.read_text().replace("/run/secrets/zenoh_credentials", str(tmp / "credentials"))
+    (tmp / "router.json5").write_text(text.replace("tcp/0.0.0.0:7447", ep))
+    router = zenoh.open(zenoh_config("router", None, None, False, tmp / "router.json5"))
+
+    def creds(user, password=None):
+        f = tmp / f"{user}-{password}.json5"
+        f.write_text(json.dumps({"transport": {"auth": {"usrpwd": {"user": user,
+                                                                    "password": password or USERS[user]}}}}))
+        return f
+
+    def client(user=None, password=None):
+        return zenoh.open(zenoh_config("client", [ep], None, False, creds(user, password) if user else None))
+
+    adapter = FakeAdapter()
+    cfg = ExecutorConfig(executor_id="acl1", journal_path=tmp / "journal.sqlite", motion=MotionConfig(hold_s=0.0),
+                         zenoh=ZenohSettings(mode="client", connect=[ep], config=creds("executor")))
+    worker = Worker(cfg, adapter).start()
+    cell = ExecutorClient("cell1", session=client("cell"))
+    cell.wait_for_executor("acl1", timeout=15)  # liveliness and the state queryable pass the ACL
+    yield {"client": client, "worker": worker, "cell": cell, "adapter": adapter}
+    cell.close()
+    worker.stop()
+    router.close()
+
+
+@pytest.mark.parametrize("user,password", [(None, None), ("cell", "wrong"), ("intruder", "x")])
+def test_no_or_wrong_credentials_cannot_connect(acl_cell, user, password):
+    with pytest.raises(Exception, match="Unable to connect"):
+        acl_cell["client"](user, password)
+
+
+def test_the_services_credentials_put_a_plan_that_runs(acl_cell):
+    from fsg_executor.client import ExecutorClient
+
+    svc = ExecutorClient("cell1", session=acl_cell["client"]("inference"))
+    try:
+        events = svc.execute(plan(), timeout=30)
+        assert events[-1].state.value == "succeeded", [(e.state.value, e.reason) for e in events]
+        assert acl_cell["cell"].state("acl1")[0].state == "idle"  # the cell software may query the state
+    finally:
+        svc.close()
+
+
+def test_the_cell_softwares_credentials_may_stop_but_not_put_status(acl_cell):
+    cell = acl_cell["cell"]
+    got: queue.Queue = queue.Queue()
+    sub = cell.session.declare_subscriber(keys.status_all("cell1"), lambda s: got.put(bytes(s.payload.to_bytes())))
+    forged = acl_cell["client"]("cell")
+    try:
+        time.sleep(0.5)
+        forged.put(keys.status("cell1", "forged"), b'{"state": "succeeded"}')
+        with pytest.raises(queue.Empty):
+            got.get(timeout=1.5)  # the router drops the cell software's status put
+        p = plan()
+        events = cell.execute(p, timeout=30)  # the cell software may put plans; its status reaches it
+        assert events[-1].state.value == "succeeded"
+        before = len(acl_cell["worker"].executed)
+        cell.stop("acl test")  # control from the cell software is accepted (nothing runs: no effect)
+        assert len(acl_cell["worker"].executed) == before
+    finally:
+        sub.undeclare()
+        forged.close()
+
+
+def test_the_executors_credentials_do_not_put_plans(acl_cell):
+    ex = acl_cell["client"]("executor")
+    try:
+        before = len(acl_cell["worker"].executed)
+        p = plan()
+        ex.put(keys.plans("cell1"), p.model_dump_json().encode())
+        time.sleep(1.5)
+        assert len(acl_cell["worker"].executed) == before
+        assert acl_cell["cell"].last_status(p.job_id) is None  # never journalled
+    finally:
+        ex.close()
+
+
+def test_a_bad_config_file_is_named(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    with pytest.raises(ZenohConfigError, match="bad.json5"):
+        zenoh_config("client", config_file=bad)
