@@ -40,6 +40,8 @@ def register(sub) -> None:
         p.add_argument("--max-failures", type=int, default=3, help="stop after this many failed attempts in a row")
         p.add_argument("--seed", type=int, default=0, help="scene seed (which objects, where)")
         p.add_argument("--out", default="runs/demo", help="where grasp overlays are written")
+        p.add_argument("--record", default=None, metavar="FILE",
+                       help="record the pick loop (frames, answers, plans, status events) to FILE (MCAP)")
         p.add_argument("--cell", default="cell1")
         p.add_argument("--url", default=None, help="attach to the service at this URL instead of starting a cell")
         p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
@@ -202,6 +204,18 @@ def _objects_left(zc, ex_id: str) -> int | None:
     return states[0].objects_on_table if states else None
 
 
+def _recorder(args, zc):
+    """The Recorder of `--record FILE` and its Zenoh tap (plans, status), or (None, None)."""
+    if not getattr(args, "record", None):
+        return None, None
+    from fsg.recording import Recorder
+
+    from .record import CellTap
+
+    rec = Recorder(args.record, library="fsg demo")
+    return rec, CellTap(zc.session, zc.cell, rec, "sim0")
+
+
 def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
     """Drop `args.objects` objects, then pick until the table is clear or `max_failures` in a row."""
     import logging
@@ -219,6 +233,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
     dropped = zc.reset_scene(ex_id, fams, seed=args.seed)
     print(f"dropped {len(dropped)} objects: {', '.join(o['shape_id'] for o in dropped)}", flush=True)
     board = StatusBoard(zc)
+    recorder, tap = _recorder(args, zc)
     fails_in_row, max_attempts = 0, 2 * n + args.max_failures
     try:
         with GraspClient(url) as http:
@@ -237,12 +252,15 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
                 i = summary.attempts
                 summary.attempts += 1
                 frame = zc.capture("sim0")
+                frame_seq = recorder.frame(frame) if recorder else None
                 cam = PinholeCamera(frame.intrinsics, frame.T_world_camera)
                 plane = TablePlane.from_coefficients(frame.table_plane) if frame.table_plane else None
                 ans = http.grasp(frame.rgb, frame.depth_m(), cam, plane, model=args.model, top_k=3,
                                  execute=True, overlay=True)
                 if ans.get("overlay_png_base64"):
                     (out / f"pick{i}.png").write_bytes(base64.b64decode(ans["overlay_png_base64"]))
+                if recorder:
+                    recorder.answer(ans, frame_seq)
                 rec = {"attempt": i, "job_id": ans.get("job_id"), "success": False}
                 if not ans["grasps"] or ans.get("job_id") is None:
                     rec["reason"] = "no grasp found" if not ans["grasps"] else "top grasp has no world pose"
@@ -260,6 +278,8 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
                     print(f"  {e.seq:2d} {e.state.value}{' - ' + e.reason if e.reason else ''}", flush=True)
 
                 final = board.follow(ans["job_id"], show, 180)
+                if tap:
+                    tap.poll()  # the frame after the job and the executor's state
                 obj = (final.detail or {}).get("object") or {}
                 prim = next((e.primitive.name for e in seen if e.primitive), None) or top["primitive"]["name"] or "-"
                 rec.update(success=final.state.value == "succeeded", object=obj.get("shape_id"),
@@ -276,6 +296,11 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
         summary.completed = True
     finally:
         board.close()
+        if recorder:
+            tap.close()
+            recorder.close()
+            size = recorder.path.stat().st_size
+            print(f"recorded to {recorder.path} ({size / 1e6:.2f} MB)", flush=True)
     print(f"summary: picked {summary.picks}/{n} objects in {summary.attempts} attempts "
           f"(clearance {100 * summary.picks / n:.0f}%, stopped: {summary.stop_reason})", flush=True)
     return summary

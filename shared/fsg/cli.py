@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "fsg.camera.cli",  # fsg camera run|export-replay|record|board / fsg calibrate
     "fsg_tools.bench.cli",  # fsg bench ...
     "fsg_tools.demo",  # fsg demo / fsg cell (make run)
+    "fsg_tools.record",  # fsg record (MCAP recordings of a cell)
 ]
 
 

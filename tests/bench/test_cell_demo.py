@@ -33,13 +33,36 @@ def test_demo_picks_three_objects_headless(tmp_path):
     out = tmp_path / "demo"
     cmd = [sys.executable, "-m", "fsg.cli", "demo", "--objects", "3", "--exit", "--models",
            os.path.join(REPO, "models"), "--port", str(free_port()), "--zenoh-port", str(free_port()),
-           "--out", str(out)]
+           "--out", str(out), "--record", str(out / "demo.mcap")]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert re.search(r"^dropped 3 objects: ", r.stdout, re.M), r.stdout[-2000:]
     picks = _check_loop(r.stdout, 3)
     assert sum(m.group(5) == "picked" for m in picks) >= 1, r.stdout[-3000:]  # the shipped FSG model picks
     assert (out / "pick0.png").stat().st_size > 1000  # the grasp overlay of the first attempt
+    _check_recording(out / "demo.mcap", picks)
+
+
+def _check_recording(path, picks) -> None:
+    """The recording of the loop, read back by fsg.recording: per attempt the frame, then the answer
+    computed on it, then the plan and its job's status events in order up to the final one."""
+    from fsg.recording import read_recording
+
+    r = read_recording(path)
+    frames, answers = r.frames(), r.topic("/grasp/answer")
+    assert len(answers) >= len(picks) and len(frames) >= len(answers)
+    assert frames[0].rgb.shape == (480, 640, 3) and frames[0].T_world_camera is not None
+    seq_of_info = [m["seq"] for m in r.topic("/camera/info")]
+    status = r.topic("/cell/status")
+    for a in answers:
+        assert a["frame_seq"] in seq_of_info and a["grasps"]
+        if a["job_id"]:
+            evs = [e for e in status if e["job_id"] == a["job_id"]]
+            assert [e["seq"] for e in evs] == list(range(len(evs))) and evs[0]["state"] == "accepted"
+            assert evs[-1]["state"] in ("succeeded", "failed", "cancelled")
+            assert a["job_id"] in [p["job_id"] for p in r.topic("/cell/plans")]
+    order = [e.topic for e in r.entries if e.topic in ("/camera/info", "/grasp/answer")]
+    assert order[0] == "/camera/info" and order[1] == "/grasp/answer"
 
 
 @pytest.mark.timeout(400)
