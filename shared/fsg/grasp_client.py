@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import time
 
 import cv2
 import httpx
@@ -36,12 +38,30 @@ def encode_request(rgb: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera,
     }
 
 
-class GraspClient:
-    """Synchronous client: `grasp(...)` returns the parsed JSON answer (raises on HTTP errors)."""
+API_KEY_ENV = "FSG_CLIENT_API_KEY"
 
-    def __init__(self, base_url: str, api_key: str | None = None, timeout: float = 30.0):
+
+class GraspClient:
+    """Synchronous client: `grasp(...)` returns the parsed JSON answer (raises on HTTP errors).
+    api_key: sent as X-API-Key (default: $FSG_CLIENT_API_KEY when set). A 503 with Retry-After (queue
+    full, models loading) is waited out and sent again, at most `retries` times and `max_wait_s`
+    each, for requests without side effects (not with `execute`)."""
+
+    def __init__(self, base_url: str, api_key: str | None = None, timeout: float = 30.0, retries: int = 3,
+                 max_wait_s: float = 10.0):
+        api_key = api_key if api_key is not None else os.environ.get(API_KEY_ENV)
         headers = {"X-API-Key": api_key} if api_key else {}
         self._http = httpx.Client(base_url=base_url, headers=headers, timeout=timeout)
+        self.retries, self.max_wait_s = retries, max_wait_s
+
+    def _retry_after(self, r: httpx.Response) -> float | None:
+        """Seconds the server asked to wait (503 + Retry-After in seconds), else None."""
+        if r.status_code != 503:
+            return None
+        try:
+            return min(max(0.0, float(r.headers.get("retry-after", ""))), self.max_wait_s)
+        except ValueError:
+            return None
 
     def grasp(self, rgb, depth_m, camera: PinholeCamera, table_plane: TablePlane | None = None,
               model: str = "fsg", top_k: int = 5, execute: bool = False, overlay: bool = False,
@@ -59,6 +79,12 @@ class GraspClient:
             if execute:
                 raise RuntimeError(f"POST /grasp?execute=true: connection closed without an answer ({exc}); "
                                    "the plan may or may not have been published") from exc
+            r = self._http.post("/grasp", params=q, files=files)
+        for _ in range(0 if execute else self.retries):
+            wait = self._retry_after(r)
+            if wait is None:
+                break
+            time.sleep(wait)
             r = self._http.post("/grasp", params=q, files=files)
         if r.status_code >= 400:
             raise RuntimeError(f"POST /grasp -> {r.status_code}: {r.text[:300]}")

@@ -79,3 +79,58 @@ def test_a_dropped_connection_with_execute_is_an_error_not_a_second_plan(server,
     with GraspClient(server.url) as client, pytest.raises(RuntimeError, match="may or may not have been published"):
         client.grasp(*frame, execute=True)
     assert server.requests == 1
+
+
+class BusyServer(DropFirstServer):
+    """Answers the first `busy` requests 503 with Retry-After: 0 (queue full), then 200."""
+
+    def __init__(self, busy: int):
+        self.busy = busy
+        super().__init__()
+
+    def _serve(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            with conn:
+                while self._read_request(conn):
+                    self.requests += 1
+                    if self.requests <= self.busy:
+                        body, head = b'{"error": {"code": "overloaded"}}', b"503 Service Unavailable\r\nRetry-After: 0"
+                    else:
+                        body, head = json.dumps({"grasps": [], "request": self.requests}).encode(), b"200 OK"
+                    conn.sendall(b"HTTP/1.1 %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n%s"
+                                 % (head, len(body), body))
+
+
+def test_retry_after_is_honoured_without_execute(frame):
+    srv = BusyServer(busy=2)
+    try:
+        with GraspClient(srv.url) as client:
+            assert client.grasp(*frame)["request"] == 3
+    finally:
+        srv.close()
+
+
+def test_retry_after_is_not_retried_with_execute_or_beyond_the_limit(frame):
+    srv = BusyServer(busy=10)
+    try:
+        with GraspClient(srv.url, retries=2) as client:
+            with pytest.raises(RuntimeError, match="503"):
+                client.grasp(*frame, execute=True)
+            assert srv.requests == 1
+            with pytest.raises(RuntimeError, match="503"):
+                client.grasp(*frame)
+            assert srv.requests == 4  # one and two retries
+    finally:
+        srv.close()
+
+
+def test_the_key_comes_from_the_environment(monkeypatch):
+    monkeypatch.setenv("FSG_CLIENT_API_KEY", "k-env")
+    with GraspClient("http://127.0.0.1:9") as client:
+        assert client._http.headers["x-api-key"] == "k-env"
+    with GraspClient("http://127.0.0.1:9", api_key="k-arg") as client:
+        assert client._http.headers["x-api-key"] == "k-arg"

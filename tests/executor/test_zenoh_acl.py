@@ -22,7 +22,6 @@ from .fake_adapter import FakeAdapter
 
 zenoh = pytest.importorskip("zenoh")
 ROUTER = Path(__file__).resolve().parents[2] / "deploy" / "zenoh" / "router.json5"
-USERS = {"inference": "pw-inference-1", "executor": "pw-executor-2", "cell": "pw-cell-3"}
 
 
 def plan() -> GraspPlan:
@@ -36,18 +35,22 @@ def acl_cell(tmp_path_factory):
     from fsg_executor.config import ExecutorConfig, ZenohSettings
     from fsg_executor.grasp_sequence import MotionConfig
     from fsg_executor.worker import Worker
+    from fsg_tools.security import init
 
     tmp = tmp_path_factory.mktemp("acl")
-    (tmp / "credentials").write_text("".join(f"{u}:{p}\n" for u, p in USERS.items()))
+    files = init(tmp / "secrets")  # the credentials and configs the deployment uses (README "Security")
+    users = dict(line.split(":", 1) for line in files["zenoh_credentials"].read_text().split())
+    assert set(users) == {"inference", "executor", "cell"}
     ep = f"tcp/127.0.0.1:{free_port()}"
-    text = ROUTER.read_text().replace("/run/secrets/zenoh_credentials", str(tmp / "credentials"))
+    text = files["router"].read_text().replace("/run/secrets/zenoh_credentials", str(files["zenoh_credentials"]))
     (tmp / "router.json5").write_text(text.replace("tcp/0.0.0.0:7447", ep))
     router = zenoh.open(zenoh_config("router", None, None, False, tmp / "router.json5"))
 
     def creds(user, password=None):
+        if password is None and user in users:
+            return files[f"zenoh_{user}"]
         f = tmp / f"{user}-{password}.json5"
-        f.write_text(json.dumps({"transport": {"auth": {"usrpwd": {"user": user,
-                                                                    "password": password or USERS[user]}}}}))
+        f.write_text(json.dumps({"transport": {"auth": {"usrpwd": {"user": user, "password": password}}}}))
         return f
 
     def client(user=None, password=None):
@@ -122,3 +125,19 @@ def test_a_bad_config_file_is_named(tmp_path):
     bad.write_text("{ mode: ")
     with pytest.raises(ZenohConfigError, match="bad.json5"):
         zenoh_config("client", config_file=bad)
+
+
+def test_security_init_writes_owner_only_files_and_refuses_to_overwrite(tmp_path):
+    from fsg_inference.auth import Auth
+    from fsg_inference.settings import Settings
+    from fsg_tools.security import init, main
+
+    files = init(tmp_path, cell="cell2")
+    assert all(f.stat().st_mode & 0o077 == 0 for f in files.values())
+    assert '"fsg/cell2/plans"' in files["router"].read_text() and "fsg/cell1/" not in files["router"].read_text()
+    plain = dict(line.split() for line in files["api_keys_txt"].read_text().splitlines())
+    auth = Auth(Settings(api_keys_file=files["api_keys"]))
+    assert auth.principal({b"x-api-key": plain["operator"].encode()}).scopes == {"read", "execute"}
+    assert plain["operator"] not in files["api_keys"].read_text()  # hashed at rest
+    assert files["env"].read_text() == f"FSG_DEMO_API_KEY={plain['operator']}\n"
+    assert main(["init", str(tmp_path)]) == 1  # exists: not replaced without --force
