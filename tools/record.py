@@ -69,6 +69,8 @@ def register(sub) -> None:
     p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
     p.add_argument("--mode", choices=["peer", "client"], default="peer")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="Zenoh JSON5 config (credentials, TLS); default $FSG_ZENOH_CONFIG")
     p.add_argument("--camera", default="*", help="camera id of the frames (default: any camera of the cell)")
     p.add_argument("--frame-period", type=float, default=1.0,
                    help="seconds between recorded frames and executor states (0: no frames)")
@@ -100,8 +102,14 @@ def run(args) -> int:
     except OSError as exc:
         print(f"fsg record: --out {args.out}: {exc.strerror}", file=sys.stderr)
         return 2
-    session = zenoh.open(zenoh_config(args.mode, list(args.connect or []),
-                                      [] if args.mode == "peer" else None, False))
+    try:
+        conf = zenoh_config(args.mode, list(args.connect or []), [] if args.mode == "peer" else None, False,
+                            args.zenoh_config)
+    except ValueError as exc:  # fsg.zenoh_config.ZenohConfigError names the file
+        rec.close()
+        print(f"fsg record: --zenoh-config: {exc}", file=sys.stderr)
+        return 2
+    session = zenoh.open(conf)
     tap = CellTap(session, args.cell, rec, args.camera)
     print(f"recording cell {args.cell} to {args.out}; Ctrl-C to stop", flush=True)
     t0 = time.monotonic()

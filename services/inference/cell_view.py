@@ -9,7 +9,8 @@ session, opened on the first use of the page's API, never for the service's othe
 - cancel / stop as ControlCommands on `fsg/<cell>/control`.
 
 The session connects to the service's Zenoh endpoints (FSG_ZENOH_CONNECT, and FSG_ZENOH_LISTEN so
-it also reaches a cell wired to the plan publisher's listening port) and listens on none itself.
+it also reaches a cell wired to the plan publisher's listening port), listens on none itself, and
+reads the service's Zenoh config file (FSG_ZENOH_CONFIG: credentials, TLS) as the publisher does.
 """
 
 from __future__ import annotations
@@ -40,12 +41,12 @@ class CellView:
 
     def __init__(self, cell: str, mode: str = "peer", connect: list[str] | None = None,
                  listen: list[str] | None = None, multicast_scouting: bool = False, camera: str = "*",
-                 frame_max_age_s: float = 1.0, backlog: int = 200):
+                 frame_max_age_s: float = 1.0, backlog: int = 200, config_file=None):
         self.cell = cell
         self.camera = camera
         self.frame_max_age_s = frame_max_age_s
         endpoints = list(dict.fromkeys([*(connect or []), *(listen or [])]))
-        self._conf = (mode, endpoints, multicast_scouting)
+        self._conf = (mode, endpoints, multicast_scouting, config_file)
         self._lock = threading.Lock()
         self._frame_lock = threading.Lock()
         self._session = None
@@ -67,9 +68,10 @@ class CellView:
                 return self._session
             import zenoh
 
-            mode, endpoints, scouting = self._conf
-            try:
-                self._session = zenoh.open(zenoh_config(mode, endpoints, [] if mode == "peer" else None, scouting))
+            mode, endpoints, scouting, config_file = self._conf
+            try:  # the service's Zenoh config file (credentials, TLS) under the explicit settings
+                self._session = zenoh.open(zenoh_config(mode, endpoints, [] if mode == "peer" else None, scouting,
+                                                        config_file))
                 self._sub = self._session.declare_subscriber(keys.status_all(self.cell), self._on_status)
                 self.error = None
             except Exception as exc:  # noqa: BLE001 - shown on the page

@@ -39,8 +39,9 @@ from fsg.schemas import ControlCommand
 from ..cell_view import CellView
 from ..deps import StateDep
 from ..errors import ApiError
-from ..pipeline import GraspRequest, run_grasp
+from ..pipeline import GraspRequest
 from ..state import ServiceState
+from .grasp import _check_model_and_execute, _work
 
 log = logging.getLogger("fsg_inference")
 UI_DIR = Path(__file__).resolve().parents[1] / "ui"
@@ -50,7 +51,8 @@ OPEN_PATHS = {"/ui", "/ui/"}  # the page; its static files are under STATIC_PREF
 
 def make_view(state: ServiceState) -> CellView:
     s = state.settings
-    return CellView(s.cell, s.zenoh_mode, s.zenoh_connect, s.zenoh_listen, s.zenoh_multicast_scouting)
+    return CellView(s.cell, s.zenoh_mode, s.zenoh_connect, s.zenoh_listen, s.zenoh_multicast_scouting,
+                    config_file=getattr(s, "zenoh_config", None))
 
 
 def _view(request: Request) -> CellView:
@@ -126,34 +128,14 @@ def _request_of(frame, execute: bool, top_k: int) -> GraspRequest:
                         execute=execute)
 
 
-def _plan_work(state: ServiceState, frame, execute: bool, top_k: int, rid: str):
-    s = state.settings
-    lm = state.registry.get(s.default_model)
-    with np.errstate(all="ignore"):
-        result = run_grasp(_request_of(frame, execute, top_k), lm, request_id=rid, max_pixels=s.max_pixels,
-                           max_camera_bytes=s.max_camera_json_bytes, filters=None, cell=s.cell)
-    if result.plan is not None:
-        state.publisher.publish(result.plan)
-        log.info("ui: plan published", extra={"job_id": result.plan.job_id})
-    return result
-
-
-def _check_ready(state: ServiceState, execute: bool) -> None:
-    s = state.settings
-    if not state.registry.loaded.is_set() or state.registry.get(s.default_model) is None:
-        raise ApiError(503, "not_ready", f"model {s.default_model} is not loaded", None, {"Retry-After": "1"})
-    if execute:
-        if not s.execute_enabled:
-            raise ApiError(422, "execute_disabled", "execute: publishing plans is disabled on this service",
-                           "execute")
-        if state.publisher is None or not state.publisher.connected:
-            raise ApiError(503, "zenoh_unavailable", "execute: the Zenoh session is not connected", "execute",
-                           {"Retry-After": "1"})
+def _check_ready(state: ServiceState, execute: bool):
+    """The default model, admitted as POST /grasp admits it (and execute as execute=true is)."""
+    return _check_model_and_execute(state, state.settings.default_model, execute)
 
 
 async def _plan(request: Request, state: StateDep, execute: bool, top_k: int) -> dict:
     view = _view(request)
-    _check_ready(state, execute)
+    lm = _check_ready(state, execute)
     if execute:
         frame = view.frame  # the frame the operator looked at and planned on
         if frame is None or view.last_answer is None:
@@ -162,7 +144,9 @@ async def _plan(request: Request, state: StateDep, execute: bool, top_k: int) ->
         frame = await _frame(view, fresh=True)
     rid = request.scope.get("state", {}).get("request_id") or uuid.uuid4().hex
     t0 = time.perf_counter()
-    result = await _in_thread(_plan_work, state, frame, execute, top_k, rid)
+    # the work of POST /grasp (fsg_inference.routes.grasp): the pipeline, then with execute the
+    # plan published on Zenoh
+    result = await _in_thread(_work, state, _request_of(frame, execute, top_k), lm, rid, t0)
     answer = result.answer.model_dump(mode="json")
     view.last_answer, view.last_answer_frame_seq = answer, view.frame_seq
     return {"answer": answer, "frame": _frame_info(view, frame), "ms": round(1e3 * (time.perf_counter() - t0), 1)}
