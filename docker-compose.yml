@@ -2,6 +2,8 @@
 #   docker compose up --build                  # router, service (localhost:8000), executor
 #   docker compose --profile demo up --build   # ... and the demo loop against them (3 objects)
 #   curl localhost:8000/readyz ; fsg status --follow --mode client --connect tcp/localhost:7447
+# Secured (README "Security"): python -m fsg_tools.security init deploy/secrets && cp deploy/secrets/.env .env
+#   docker compose -f docker-compose.yml -f deploy/docker-compose.secure.yml up --build
 # Every command, healthcheck and FSG_* variable here is parsed or run by
 # tests/deploy/test_container_files.py and tests/deploy/test_compose_stack.py.
 services:
@@ -9,11 +11,11 @@ services:
     # Keep the router's release in step with the eclipse-zenoh Python package (pyproject.toml).
     image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}
     init: true
-    # REST plugin on its default port 8000 inside the container, published as 8001 (8000 is the service).
-    command: ["--listen", "tcp/0.0.0.0:7447", "--rest-http-port", "8000", "--no-multicast-scouting"]
+    # No REST plugin: its HTTP PUT would be a way around everything else to move the arm.
+    # deploy/docker-compose.secure.yml adds user/password authentication and access control.
+    command: ["--listen", "tcp/0.0.0.0:7447", "--rest-http-port", "none", "--no-multicast-scouting"]
     ports:
       - "7447:7447"
-      - "8001:8000"
     restart: unless-stopped
 
   executor:
@@ -57,6 +59,9 @@ services:
       FSG_INTRA_OP_THREADS: "2"
       FSG_WORKERS: "1"
       FSG_QUEUE_SIZE: "16"
+      # API keys, hashed, from .env (python -m fsg_tools.security init writes one; README "Security");
+      # unset: every route is open, as for a cell on an isolated network.
+      FSG_API_KEYS: ${FSG_API_KEYS:-}
     # Models: baked into the image at /app/models (FSG_MODELS_DIR); to serve others, mount them over it:
     # volumes: ["./models:/app/models:ro"]
     healthcheck:
@@ -80,6 +85,8 @@ services:
     profiles: ["demo"]
     command: ["fsg", "demo", "--url", "http://inference:8000", "--mode", "client", "--connect", "tcp/zenoh:7447",
               "--cell", "cell1", "--objects", "3", "--exit"]
+    environment:
+      FSG_CLIENT_API_KEY: ${FSG_DEMO_API_KEY:-}  # the key its GraspClient sends (.env), with the execute scope
     healthcheck:
       disable: true
     depends_on:

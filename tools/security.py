@@ -12,8 +12,8 @@ ignored by git):
 - `router.json5`: deploy/zenoh/router.json5 for the cell (its access-control policy);
 - `api_keys.json`: the service's keys, hashed (`FSG_API_KEYS_FILE`): `operator` (read, execute),
   `viewer` (read), `prometheus` (metrics);
-- `api_keys.txt`: the plain keys, to hand out once; `.env`: `FSG_DEMO_API_KEY` (the operator's key)
-  for the compose demo (copy it next to docker-compose.yml).
+- `api_keys.txt`: the plain keys, to hand out once; `.env`: `FSG_API_KEYS` (the hashes) and
+  `FSG_DEMO_API_KEY` (the operator's key, for the compose demo); copy it next to docker-compose.yml.
 """
 
 from __future__ import annotations
@@ -64,7 +64,8 @@ def init(out: Path, cell: str = keys.DEFAULT_CELL, force: bool = False) -> dict[
         plain[name] = key
     _write(out / "api_keys.json", json.dumps(entries, indent=2) + "\n")
     _write(out / "api_keys.txt", "".join(f"{n} {k}\n" for n, k in plain.items()))
-    _write(out / ".env", f"FSG_DEMO_API_KEY={plain['operator']}\n")
+    _write(out / ".env", f"FSG_API_KEYS='{json.dumps(entries, separators=(',', ':'))}'\n"
+                         f"FSG_DEMO_API_KEY={plain['operator']}\n")
     written.update(api_keys=out / "api_keys.json", api_keys_txt=out / "api_keys.txt", env=out / ".env")
     return written
 

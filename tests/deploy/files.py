@@ -120,7 +120,7 @@ def container_env(service: dict) -> dict[str, str]:
     svc = service.get("environment") or {}
     if isinstance(svc, list):
         svc = dict(item.split("=", 1) for item in svc)
-    env.update({k: str(v) for k, v in svc.items()})
+    env.update({k: interpolate(str(v)) for k, v in svc.items()})  # compose's ${VAR:-default}, no .env
     return env
 
 

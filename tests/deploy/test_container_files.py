@@ -22,6 +22,7 @@ from importlib import metadata, resources
 
 import jsonschema
 import pytest
+import yaml
 from packaging.requirements import Requirement
 from packaging.specifiers import SpecifierSet
 from packaging.version import Version
@@ -123,15 +124,16 @@ def test_compose_wiring():
     assert journal.startswith(vol[1].rstrip("/") + "/")
 
 
-def test_zenoh_router_listens_with_rest_plugin_and_is_in_step_with_the_python_package():
+def test_zenoh_router_listens_without_rest_plugin_and_is_in_step_with_the_python_package():
+    """Issue 16: the REST plugin (an HTTP PUT on fsg/<cell>/plans moves the arm) is off and no port
+    of it is published (this test pinned it published as 8001 before)."""
     z = load_compose()["services"]["zenoh"]
     image, tag = interpolate(z["image"]).split(":")
     assert image == "eclipse/zenoh"
     cmd = z["command"]
     assert cmd[cmd.index("--listen") + 1] == "tcp/0.0.0.0:7447"
-    rest_port = cmd[cmd.index("--rest-http-port") + 1]
-    assert "7447:7447" in z["ports"]
-    assert any(p.endswith(f":{rest_port}") and p.split(":")[0] != "8000" for p in z["ports"]), z["ports"]
+    assert cmd[cmd.index("--rest-http-port") + 1] == "none"
+    assert z["ports"] == ["7447:7447"]
     spec = next(SpecifierSet(str(Requirement(r).specifier)) for r in PYPROJECT["project"]["dependencies"]
                 if Requirement(r).name == "eclipse-zenoh")
     installed = Version(metadata.version("eclipse-zenoh"))
@@ -416,3 +418,44 @@ def test_runtime_install_set_resolves_without_torch(tmp_path):
     assert {"opencv-python-headless", "pybullet", "eclipse-zenoh", "fsg-cell"} <= names
     assert names & set(ORT_BUILDS) == {_this_platforms_ort()}, names
     assert not {n for n in names if n == "torch" or n.startswith("nvidia-") or n == "triton"}, names
+
+
+# ---- the secured deployment (deploy/docker-compose.secure.yml, README "Security") --------------
+
+
+def test_the_secure_override_validates_and_names_real_settings_and_generated_files(monkeypatch, tmp_path):
+    from fsg_executor.config import ExecutorConfig
+    from fsg_inference.settings import Settings
+    from fsg_tools.security import init
+
+    over = yaml.safe_load((ROOT / "deploy" / "docker-compose.secure.yml").read_text())
+    merged = copy.deepcopy(load_compose())
+    for name, svc in over["services"].items():
+        for k, v in svc.items():
+            if isinstance(v, dict):
+                merged["services"][name].setdefault(k, {}).update(v)
+            else:
+                merged["services"][name][k] = v
+    merged["secrets"] = over["secrets"]
+    compose_validator().validate(_interpolated(merged))
+    written = {p.name for p in init(tmp_path / "secrets").values()}
+
+    def local(env):  # /run/secrets/<name> -> the file `init` wrote for that secret
+        return {k: str(tmp_path / "secrets" / over["secrets"][v.rsplit("/", 1)[1]]["file"].rsplit("/", 1)[1])
+                if v.startswith("/run/secrets/") else v for k, v in env.items()}
+
+    inf = over["services"]["inference"]["environment"]
+    _check_env(Settings, "FSG_", local(inf), monkeypatch)
+    ex = over["services"]["executor"]["environment"]
+    _check_env(ExecutorConfig, "FSG_EXECUTOR_", local({k: v for k, v in ex.items() if k.startswith("FSG_EXECUTOR_")}),
+               monkeypatch)
+    assert ex["FSG_ZENOH_CONFIG"] == ex["FSG_EXECUTOR_ZENOH__CONFIG"]  # the healthcheck's client, same user
+    # every secret a service names is declared, and is a file `fsg_tools.security init` writes
+    for name, svc in over["services"].items():
+        for sec in svc.get("secrets", []):
+            src = over["secrets"][sec]["file"]
+            assert src.startswith("./deploy/secrets/") and src.rsplit("/", 1)[1] in written, (name, sec)
+            for var in (svc.get("environment") or {}).values():
+                assert not var.startswith("/run/secrets/") or var.rsplit("/", 1)[1] in over["secrets"], var
+    z = over["services"]["zenoh"]["command"]
+    assert z[z.index("-c") + 1] == "/run/secrets/zenoh_router" and z[z.index("--rest-http-port") + 1] == "none"

@@ -139,5 +139,8 @@ def test_security_init_writes_owner_only_files_and_refuses_to_overwrite(tmp_path
     auth = Auth(Settings(api_keys_file=files["api_keys"]))
     assert auth.principal({b"x-api-key": plain["operator"].encode()}).scopes == {"read", "execute"}
     assert plain["operator"] not in files["api_keys"].read_text()  # hashed at rest
-    assert files["env"].read_text() == f"FSG_DEMO_API_KEY={plain['operator']}\n"
+    env = dict(line.split("=", 1) for line in files["env"].read_text().splitlines())
+    assert env["FSG_DEMO_API_KEY"] == plain["operator"]
+    assert Auth(Settings(api_keys=env["FSG_API_KEYS"].strip("'"))).principal(
+        {b"x-api-key": plain["viewer"].encode()}).scopes == {"read"}
     assert main(["init", str(tmp_path)]) == 1  # exists: not replaced without --force
