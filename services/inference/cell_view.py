@@ -57,6 +57,7 @@ class CellView:
         self.frame: RGBDFrame | None = None
         self.frame_at = 0.0  # time.monotonic() of the frame's arrival
         self.frame_seq = 0
+        self._next_id = 0  # event ids of this service instance: the SSE `id`, for a stream's resumption
         self.last_answer: dict | None = None
         self.last_answer_frame_seq: int | None = None
 
@@ -98,8 +99,9 @@ class CellView:
             ev = loads(StatusEvent, sample.payload.to_bytes())
         except Exception:  # noqa: BLE001 - foreign payloads are ignored
             return
-        item = {**ev.model_dump(mode="json"), "final": ev.final}
         with self._lock:
+            self._next_id += 1
+            item = {**ev.model_dump(mode="json"), "final": ev.final, "event_id": self._next_id}
             self.backlog.append(item)
             listeners = list(self._listeners)
         for loop, q in listeners:
@@ -120,9 +122,10 @@ class CellView:
         with self._lock:
             self._listeners = {(lp, x) for lp, x in self._listeners if x is not q}
 
-    def recent_events(self) -> list[dict]:
+    def recent_events(self, after: int = 0) -> list[dict]:
+        """The backlog's events with an event_id above `after`, oldest first."""
         with self._lock:
-            return list(self.backlog)
+            return [e for e in self.backlog if e["event_id"] > after]
 
     # ------------------------------------------------------------------ frames
     def latest_frame(self, fresh: bool = False, timeout: float = 10.0) -> RGBDFrame:

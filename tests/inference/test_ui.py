@@ -175,6 +175,22 @@ def test_events_relay_zenoh_status_puts_as_sse(cell_server):
     last = httpx.get(srv.url + "/ui/api/last", headers=srv.headers, timeout=10).json()
     assert [e["seq"] for e in last["events"] if e["job_id"] == job][-1] == 4
 
+    # a stream ends after max_s; the next one, with after=<an id>, replays what came since, once each
+    ids = [e["event_id"] for e in mine]
+    assert ids == sorted(ids)
+    first = min(e["event_id"] for e in mine if e["seq"] == 1)
+    t0 = time.monotonic()
+    replayed, ids_seen = [], []
+    with httpx.stream("GET", srv.url + "/ui/api/events", params={"after": first, "max_s": 1},
+                      headers=srv.headers, timeout=30) as r:
+        for line in r.iter_lines():
+            if line.startswith("id:"):
+                ids_seen.append(int(line[3:]))
+            if line.startswith("data:"):
+                replayed.append(json.loads(line[5:]))
+    assert time.monotonic() - t0 < 5  # the stream ended by itself
+    assert [e["seq"] for e in replayed if e["job_id"] == job] == [2, 3, 4] and ids_seen == sorted(set(ids_seen))
+
 
 def test_execute_and_stop_need_the_execute_scope(make_server):
     from fsg_inference.settings import Settings

@@ -15,6 +15,7 @@ Execute and stop also need the `execute` scope where the service's keys carry sc
     POST /ui/api/stop             stop the executor's motion and clear its queue
     GET  /ui/api/state            executors alive (liveliness) and their ExecutorState
     GET  /ui/api/events           server-sent events: each status event of the cell as it arrives
+                                  (?after=ID resumes after an event id; a stream lasts 15 s)
     GET  /ui/api/last             the last answer and the recent status events
 """
 
@@ -46,6 +47,8 @@ from .grasp import _check_model_and_execute, _work
 log = logging.getLogger("fsg_inference")
 UI_DIR = Path(__file__).resolve().parents[1] / "ui"
 STATIC_PREFIX = "/ui/static"
+STREAM_MAX_S = 15.0  # an event stream's lifetime (the page reconnects at once, resuming after its last id)
+KEEPALIVE_S = 5.0
 OPEN_PATHS = {"/ui", "/ui/"}  # the page; its static files are under STATIC_PREFIX (both hold no cell data)
 
 
@@ -230,23 +233,41 @@ def router() -> APIRouter:
                 "events": view.recent_events()}
 
     @r.get("/ui/api/events")
-    async def events(request: Request):
+    async def events(request: Request, after: int | None = None, max_s: float = STREAM_MAX_S):
+        """Server-sent events (`event: status`, `id:` the event's id): with `after` (or the
+        Last-Event-ID header) first the backlog's events since that id. A stream ends after
+        `max_s` seconds (at most STREAM_MAX_S) and the page reconnects with `after`, so no open
+        stream holds up the service's shutdown."""
         view = _view(request)
+        if after is None:
+            last = request.headers.get("last-event-id", "")
+            after = int(last) if last.isdigit() else None
+        max_s = max(0.1, min(float(max_s), STREAM_MAX_S))
         try:
             q = await _in_thread(view.listen, asyncio.get_running_loop())
         except RuntimeError as exc:
             raise _zenoh_error(exc) from None
+        replay = view.recent_events(after) if after is not None else []
+
+        def sse(item: dict) -> str:
+            return f"id: {item['event_id']}\nevent: status\ndata: {json.dumps(item)}\n\n"
 
         async def stream():
+            t_end = time.monotonic() + max_s
+            seen = replay[-1]["event_id"] if replay else (after or 0)
             try:
                 yield ": fsg status events\n\n"
-                while True:
+                for item in replay:
+                    yield sse(item)
+                while (left := t_end - time.monotonic()) > 0:
                     try:
-                        item = await asyncio.wait_for(q.get(), timeout=10.0)
+                        item = await asyncio.wait_for(q.get(), timeout=min(left, KEEPALIVE_S))
                     except TimeoutError:
                         yield ": keep-alive\n\n"
                         continue
-                    yield f"event: status\ndata: {json.dumps(item)}\n\n"
+                    if item["event_id"] > seen:  # not already replayed
+                        seen = item["event_id"]
+                        yield sse(item)
             finally:
                 view.unlisten(q)
 

@@ -148,7 +148,10 @@ function followJob(jobId) {
 }
 
 function onEvent(ev) {
-  (state.events[ev.job_id] = state.events[ev.job_id] || {})[ev.seq] = ev;
+  if (ev.event_id) state.lastEventId = Math.max(state.lastEventId || 0, ev.event_id);
+  const known = state.events[ev.job_id] || {};
+  if (known[ev.seq]) return;  // already shown (a replay after reconnecting)
+  (state.events[ev.job_id] = known)[ev.seq] = ev;
   if (state.job !== ev.job_id) followJob(ev.job_id);
   else showEvent(ev);
 }
@@ -172,7 +175,9 @@ async function startEvents() {
   if (streamAbort) streamAbort.abort();
   const ctl = new AbortController(); streamAbort = ctl;
   try {
-    const r = await api("/ui/api/events", { signal: ctl.signal, headers: { Accept: "text/event-stream" } });
+    // a stream lasts 15 s (so none holds up the service's shutdown); the next resumes after the last id
+    const after = state.lastEventId ? `?after=${state.lastEventId}` : "";
+    const r = await api("/ui/api/events" + after, { signal: ctl.signal, headers: { Accept: "text/event-stream" } });
     $("conn").textContent = "events: live"; $("conn").className = "pill ok";
     const reader = r.body.getReader(), dec = new TextDecoder();
     let buf = "";
@@ -190,8 +195,10 @@ async function startEvents() {
   } catch (e) {
     if (ctl.signal.aborted) return;
     $("conn").textContent = "events: " + e.message; $("conn").className = "pill bad";
+    if (streamAbort === ctl) setTimeout(startEvents, 2000);
+    return;
   }
-  if (streamAbort === ctl) { $("conn").className = "pill bad"; setTimeout(startEvents, 2000); }
+  if (streamAbort === ctl) startEvents();  // the stream's normal end: resume at once
 }
 
 // ---------------------------------------------------------------- executor state
@@ -219,7 +226,10 @@ async function refreshState() {
 async function restore() {
   try {
     const last = await (await api("/ui/api/last")).json();
-    for (const ev of last.events) (state.events[ev.job_id] = state.events[ev.job_id] || {})[ev.seq] = ev;
+    for (const ev of last.events) {
+      (state.events[ev.job_id] = state.events[ev.job_id] || {})[ev.seq] = ev;
+      state.lastEventId = Math.max(state.lastEventId || 0, ev.event_id || 0);
+    }
     const lastJob = last.events.length ? last.events[last.events.length - 1].job_id : null;
     if (lastJob) followJob(lastJob);
   } catch (_) { /* no key yet */ }
