@@ -16,7 +16,9 @@ from .state import ServiceState
 log = logging.getLogger("fsg_inference")
 _ID = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
 # never need a key (fsg_inference.auth decides /healthz, /readyz, /metrics and the docs first)
-OPEN_PATHS = {"/healthz", "/readyz"}
+OPEN_PATHS = {"/healthz", "/readyz", "/ui", "/ui/"}
+# static files of the docs and the operator's page (no cell data; the page's /ui/api needs the key)
+OPEN_PREFIXES = ("/docs/static/", "/ui/static/")
 KNOWN_ROUTES = {"/grasp", "/v1/grasp", "/healthz", "/readyz", "/metrics", "/v1/models", "/openapi.json", "/docs"}
 class ServiceMiddleware:
     """Request id, API key, in-flight gauge, request metrics and one JSON access-log line."""
@@ -49,7 +51,8 @@ class ServiceMiddleware:
 
         st.metrics.in_flight.inc()
         try:
-            err = st.auth.check(path, scope.get("query_string", b""), headers, path in OPEN_PATHS)
+            err = st.auth.check(path, scope.get("query_string", b""), headers,
+                                path in OPEN_PATHS or path.startswith(OPEN_PREFIXES))
             if err is not None:  # 401 no / wrong key, 403 the key lacks the route's scope (fsg_inference.auth)
                 resp = JSONResponse(err.body(), status_code=err.status, headers=err.headers)
                 return await resp(scope, receive, send_wrapper)
