@@ -63,7 +63,8 @@ class ServiceState:
         err = self.publisher.error if self.publisher else None
         zen = {"enabled": self.settings.execute_enabled,
                "connected": bool(self.publisher and self.publisher.connected),
-               "error": err if detail or err is None else "error"}
+               "error": err if detail or err is None else "error",
+               "executors_alive": len(self.publisher.executors_alive) if self.publisher else 0}
         ready = reg.ready and (not zen["enabled"] or zen["connected"])
         return {"ready": ready, "models_loaded": reg.loaded.is_set(),
                 "models": {n: {"warm": m.warm, "version": m.card.version, "provider": m.provider,

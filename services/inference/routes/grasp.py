@@ -23,6 +23,7 @@ import fsg
 import numpy as np
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
+from fsg import keys
 from fsg.schemas import CameraInfo, ErrorResponse, GraspResponse
 from starlette.requests import ClientDisconnect
 
@@ -99,6 +100,9 @@ def _check_model_and_execute(state: ServiceState, model: str, execute: bool):
         if state.publisher is None or not state.publisher.connected:
             raise ApiError(503, "zenoh_unavailable", "execute: the Zenoh session is not connected", "execute",
                            {"Retry-After": str(s.retry_after_s)})
+        if not state.publisher.executors_alive:  # a plan put now would reach nobody
+            raise ApiError(503, "no_executor", f"execute: no executor of cell {s.cell} is alive (liveliness "
+                           f"{keys.executor_liveliness_all(s.cell)})", "execute", {"Retry-After": str(s.retry_after_s)})
     return lm
 
 
