@@ -46,11 +46,19 @@ class DropFirstServer:
             with conn:
                 while self._read_request(conn):
                     self.requests += 1
-                    if self.requests == 1:
+                    if not self._answer(conn):
                         break  # close without an answer
-                    body = json.dumps({"grasps": [], "request": self.requests}).encode()
-                    conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\n"
-                                 b"Content-Length: %d\r\n\r\n%s" % (len(body), body))
+
+    def _answer(self, conn) -> bool:
+        if self.requests == 1:
+            return False
+        self._send(conn, b"200 OK", json.dumps({"grasps": [], "request": self.requests}).encode())
+        return True
+
+    @staticmethod
+    def _send(conn, status: bytes, body: bytes) -> None:
+        conn.sendall(b"HTTP/1.1 %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n%s"
+                     % (status, len(body), body))
 
     def close(self):
         self.sock.close()
@@ -88,21 +96,12 @@ class BusyServer(DropFirstServer):
         self.busy = busy
         super().__init__()
 
-    def _serve(self):
-        while True:
-            try:
-                conn, _ = self.sock.accept()
-            except OSError:
-                return
-            with conn:
-                while self._read_request(conn):
-                    self.requests += 1
-                    if self.requests <= self.busy:
-                        body, head = b'{"error": {"code": "overloaded"}}', b"503 Service Unavailable\r\nRetry-After: 0"
-                    else:
-                        body, head = json.dumps({"grasps": [], "request": self.requests}).encode(), b"200 OK"
-                    conn.sendall(b"HTTP/1.1 %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n%s"
-                                 % (head, len(body), body))
+    def _answer(self, conn) -> bool:
+        if self.requests <= self.busy:
+            self._send(conn, b"503 Service Unavailable\r\nRetry-After: 0", b'{"error": {"code": "overloaded"}}')
+        else:
+            self._send(conn, b"200 OK", json.dumps({"grasps": [], "request": self.requests}).encode())
+        return True
 
 
 def test_retry_after_is_honoured_without_execute(frame):

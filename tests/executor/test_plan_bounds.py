@@ -188,3 +188,10 @@ def test_the_ur_settings_give_the_adapter_its_box():
 
     cfg = C(adapter="ur-rtde", ur={"limit_z_max": 0.5})
     assert cfg.ur.tcp_limits()[2] == (-0.03, 0.5)
+
+
+def test_the_ur_box_must_be_ordered():
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="limit_<axis>_min must be < limit_<axis>_max"):
+        ExecutorConfig(ur={"limit_z_min": 1.0})

@@ -3,7 +3,7 @@ World frame, metres, radians (README "Conventions")."""
 
 from __future__ import annotations
 
-from pydantic import BaseModel
+from pydantic import BaseModel, model_validator
 
 
 class URSettings(BaseModel):
@@ -25,6 +25,13 @@ class URSettings(BaseModel):
     limit_y_max: float = 0.65
     limit_z_min: float = -0.03
     limit_z_max: float = 0.70
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for lo, hi in self.tcp_limits():
+            if lo >= hi:
+                raise ValueError("ur limit_<axis>_min must be < limit_<axis>_max")
+        return self
 
     def tcp_limits(self) -> tuple:
         return ((self.limit_x_min, self.limit_x_max), (self.limit_y_min, self.limit_y_max),
