@@ -4,6 +4,7 @@ options exit 2 naming them."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import time
@@ -24,10 +25,12 @@ def test_fsg_record_writes_frames_plans_and_events(tmp_path):
     port = free_port()
     with fake_cell(port) as cell:
         p = subprocess.Popen([sys.executable, "-m", "fsg.cli", "record", "--out", str(out), "--cell", CELL,
-                              "--connect", f"tcp/127.0.0.1:{port}", "--frame-period", "0.5", "--duration", "6"],
+                              "--connect", f"tcp/127.0.0.1:{port}", "--frame-period", "0.5"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            t_end = time.time() + 4.5
+            first = p.stdout.readline()  # printed once its subscribers are declared (however slow the start)
+            assert first.startswith("recording cell"), first + p.stderr.read()
+            t_end = time.time() + 4.0
             i = 0
             while time.time() < t_end:  # keep putting: the recorder's subscriptions link in their own time
                 job = f"job{i}"
@@ -39,6 +42,8 @@ def test_fsg_record_writes_frames_plans_and_events(tmp_path):
                     time.sleep(0.05)
                 i += 1
                 time.sleep(0.2)
+            time.sleep(0.5)
+            p.send_signal(signal.SIGTERM)  # as Ctrl-C: the file is finished and closed
             stdout, stderr = p.communicate(timeout=30)
         finally:
             if p.poll() is None:
