@@ -6,13 +6,15 @@
 #      unless data/train5 and data/test5 already exist (FORCE_DATA=1 regenerates them);
 #   2. for fsg, ggcnn2-rgbd, ggcnn2-depth: train (2 threads, bf16 autocast) -> fold DO-Conv ->
 #      ONNX export + parity -> `fsg eval` on the test split -> models/<name>.onnx + models/<name>.json.
-# Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (17), MAX_MIN (a safety time cap per model).
+# Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (15), MAX_MIN (a safety time cap per model),
+#      FSG_HEIGHT_WEIGHT (the height MSE's weight in FSG's loss).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 TRAIN_SCENES=${TRAIN_SCENES:-1800}
 TEST_SCENES=${TEST_SCENES:-300}
-EPOCHS=${EPOCHS:-12}
+EPOCHS=${EPOCHS:-15}
+FSG_HEIGHT_WEIGHT=${FSG_HEIGHT_WEIGHT:-3}
 MAX_MIN=${MAX_MIN:-90}
 export OMP_NUM_THREADS=2
 
@@ -28,21 +30,24 @@ fi
 
 mkdir -p runs/cache models runs/make
 rm -f runs/cache/train5.pkl runs/cache/test5.pkl  # pre-processed views of THIS data, rebuilt once
-# The shipped run: every model the same EPOCHS (12: this session's CPU), Adam cosine-annealed to 5 % of
-# its lr over them (lr 1e-3; FSG 5e-4), batch 32, seed 0, patience 8 (best validation epoch kept), bf16
-# autocast; FSG with the height loss weighted 10 (plain MSE leaves the H head untrained) and its
-# log-variance head on the Gaussian NLL (detached features). The networks see the metric view
-# (fsg.view, 1.4 mm/px). FSG at 5e-4: at 1e-3 50-69 % of the ReLU channels of its layers 4-8 were dead
-# after 4 epochs (RGB-D baseline at 1e-3: 3-25 %) and its quality map stalled; 3e-3 killed all of
-# them in session 1. A run cut by MAX_MIN continues with RESUME=1 (fsg train --resume).
+# The shipped run: every model the same EPOCHS (15), Adam cosine-annealed to 5 % of lr 1e-3 over them,
+# batch 32, seed 0, patience 8 (best validation epoch kept), bf16 autocast, augmentation with the
+# photometric step (fsg.train.augment). The networks see the metric view (fsg.view, 1.4 mm/px).
+# FSG trains with plain convolutions (--no-doconv; DO-Conv folds into plain ones for inference anyway):
+# with DO-Conv 50-69 % of the ReLU channels of its layers 4-8 died and it reached 45 % top-1 on the
+# test split against 69 % without (docs/bench/ab_fsg_nodoconv.md). Its height MSE is weighted
+# FSG_HEIGHT_WEIGHT (the A/B in docs/model.md) and its log-variance head learns the Gaussian NLL on
+# detached features. A run cut by MAX_MIN continues with RESUME=1 (fsg train --resume).
 train() {  # name threads minutes lr [extra args]
   local name=$1 threads=$2 minutes=$3 lr=$4; shift 4
   OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train5 --out "runs/make/$name" \
       --lr "$lr" --lr-schedule cosine --max-minutes "$minutes" --epochs "$EPOCHS" --patience 8 \
       --threads "$threads" --cache runs/cache/train5.pkl ${RESUME:+--resume} "$@"
 }
-train fsg 2 "$MAX_MIN" 5e-4 --height-weight 10
-train ggcnn2-rgbd 1 "$MAX_MIN" 1e-3 & train ggcnn2-depth 1 "$MAX_MIN" 1e-3; wait
+# one thread per run, two runs side by side (the shipped models were trained so: the thread count
+# changes float reductions, so a run on another count gives close but not bit-identical weights)
+train fsg 1 "$MAX_MIN" 1e-3 --no-doconv --height-weight "$FSG_HEIGHT_WEIGHT" & train ggcnn2-rgbd 1 "$MAX_MIN" 1e-3; wait
+train ggcnn2-depth 1 "$MAX_MIN" 1e-3
 for name in fsg ggcnn2-rgbd ggcnn2-depth; do
   $PY -m fsg.cli release --model "$name" --train data/train5 --test data/test5 --models models --runs runs/make \
       --skip-train --threads 2 --test-cache runs/cache/test5.pkl

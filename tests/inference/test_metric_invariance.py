@@ -35,13 +35,7 @@ def _top_grasp(world, sess, card, height, shape_family, seed):
     return ranked[0]
 
 
-_SHIPPED_METRIC = bool(json.loads((SHIPPED / "fsg.json").read_text())["input"].get("ground_resolution_m"))
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(not _SHIPPED_METRIC, strict=True,
-                   reason="the shipped FSG (session 3) sees the plain crop, not the metric view: remove this "
-                          "mark when a metric-view FSG ships (strict: an unexpected pass fails)")
 @pytest.mark.parametrize("family,seed", [("battery", 3), ("card", 5)])
 def test_same_top_grasp_in_the_world_from_0_7_and_1_2_m(family, seed):
     import onnxruntime as ort
