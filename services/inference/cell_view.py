@@ -60,6 +60,7 @@ class CellView:
         self._next_id = 0  # event ids of this service instance: the SSE `id`, for a stream's resumption
         self.last_answer: dict | None = None
         self.last_answer_frame_seq: int | None = None
+        self.planned: tuple[RGBDFrame, int] | None = None  # the frame of the last plan (execute ranks it again)
 
     # ------------------------------------------------------------------ session
     def open(self):
@@ -128,15 +129,20 @@ class CellView:
             return [e for e in self.backlog if e["event_id"] > after]
 
     # ------------------------------------------------------------------ frames
-    def latest_frame(self, fresh: bool = False, timeout: float = 10.0) -> RGBDFrame:
-        """The cached frame, or a new one from the camera when asked for or older than frame_max_age_s."""
+    def latest_frame(self, fresh: bool = False, timeout: float = 10.0) -> tuple[RGBDFrame, int]:
+        """The cached frame and its seq, or a new one from the camera when asked for or older than
+        frame_max_age_s."""
         with self._frame_lock:
             now = time.monotonic()
             if fresh or self.frame is None or now - self.frame_at > self.frame_max_age_s:
                 self.frame = self._query_frame(timeout)
                 self.frame_at = time.monotonic()
                 self.frame_seq += 1
-            return self.frame
+            return self.frame, self.frame_seq
+
+    def cached_frame(self) -> tuple[RGBDFrame | None, int]:
+        with self._frame_lock:
+            return self.frame, self.frame_seq
 
     def _query_frame(self, timeout: float) -> RGBDFrame:
         session = self.open()

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import D435, T_WORLD_CAMERA, files_for, free_port, npy_bytes, png_rgb
 from fsg.schemas import ErrorResponse, GraspResponse, StatusEvent
-from ui_cell import CELL, fake_cell
+from ui_cell import CELL, fake_cell, scene_frame
 
 KEY = "ui-test-key"
 
@@ -121,10 +121,21 @@ def test_frame_state_plan_and_stop(cell_server):
     assert cmd.command == "cancel" and cmd.job_id == "job-7"
 
 
+def planned_seq(srv, h) -> int:
+    return httpx.get(srv.url + "/ui/api/last", headers=h, timeout=10).json()["frame_seq"]
+
+
 def test_execute_publishes_the_top_grasp_of_the_planned_frame(cell_server):
     srv, cell, h = cell_server, cell_server.cell, cell_server.headers
     planned = httpx.post(srv.url + "/ui/api/plan", headers=h, timeout=30).json()["answer"]
     assert httpx.post(srv.url + "/ui/api/execute", headers=h, json={}, timeout=10).status_code == 422
+    # a newer frame (another scene) shown since the plan: execute still ranks the planned frame
+    original = cell.frame
+    cell.frame = scene_frame(box=(80, 300, 200, 420))
+    time.sleep(1.2)
+    shown = httpx.get(srv.url + "/ui/api/frame", headers=h, timeout=20).json()
+    cell.frame = original
+    assert shown["seq"] > planned_seq(srv, h)
     res = None
     for _ in range(20):  # the plan publisher's peer may need a moment to link
         res = httpx.post(srv.url + "/ui/api/execute", headers=h, json={"confirm": True}, timeout=30).json()
@@ -137,6 +148,9 @@ def test_execute_publishes_the_top_grasp_of_the_planned_frame(cell_server):
         pytest.fail("no plan reached the cell")
     assert plan["job_id"] == res["answer"]["job_id"]
     assert plan["grasp"]["x"] == pytest.approx(planned["grasps"][0]["world"]["x"])
+    assert plan["grasp"]["y"] == pytest.approx(planned["grasps"][0]["world"]["y"])
+    assert res["frame"]["seq"] < shown["seq"] and res["answer"]["grasps"][0] == {
+        **planned["grasps"][0]}
 
 
 def test_events_relay_zenoh_status_puts_as_sse(cell_server):

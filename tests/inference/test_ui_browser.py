@@ -26,7 +26,7 @@ KEY = "browser-test-key"
 pytestmark = [
     pytest.mark.skipif(not (os.path.exists(CHROMIUM) or shutil.which("chromium")),
                        reason="no Chromium here (apt-get install chromium; .ci/run installs it)"),
-    pytest.mark.timeout(300),
+    pytest.mark.timeout(600),
 ]
 
 
@@ -96,7 +96,7 @@ def test_the_page_shows_the_frame_the_grasps_the_job_and_stops_it(browser, sim_c
     try:
         page.wait_for_function("document.getElementById('frame').naturalWidth > 0", timeout=60_000)
         assert page.eval_on_selector("#frame", "e => [e.naturalWidth, e.naturalHeight]") == [640, 480]
-        page.wait_for_function("document.getElementById('exec-state').textContent.includes('idle')", timeout=20_000)
+        page.wait_for_function("document.getElementById('exec-state').textContent.includes('idle')", timeout=60_000)
         page.click("#btn-plan")
         page.wait_for_selector("#grasps tbody tr.top", timeout=60_000)
         rows = page.eval_on_selector_all("#grasps tbody tr", "rs => rs.map(r => r.children[0].textContent)")

@@ -17,8 +17,8 @@ from fsg.schemas import ControlCommand, ExecutorState, StatusEvent, dumps, loads
 CELL = "uicell"
 
 
-def scene_frame() -> RGBDFrame:
-    rgb, depth = box_scene()
+def scene_frame(**scene) -> RGBDFrame:
+    rgb, depth = box_scene(**scene)
     intr = CameraIntrinsics(D435["fx"], D435["fy"], D435["cx"], D435["cy"], rgb.shape[1], rgb.shape[0], 0.001)
     return RGBDFrame(rgb, depth, intr, np.array(T_WORLD_CAMERA, float), None, 0, "cam0")
 

@@ -98,10 +98,10 @@ async def _frame(view: CellView, fresh: bool = False):
         raise _zenoh_error(exc) from None
 
 
-def _frame_info(view: CellView, frame) -> dict:
+def _frame_info(frame, seq: int) -> dict:
     d = frame.depth_m()
     valid = d[d > 0]
-    return {"seq": view.frame_seq, "camera_id": frame.camera_id, "stamp_ns": frame.stamp_ns,
+    return {"seq": seq, "camera_id": frame.camera_id, "stamp_ns": frame.stamp_ns,
             "width": int(frame.rgb.shape[1]), "height": int(frame.rgb.shape[0]),
             "depth_range_m": [float(valid.min()), float(valid.max())] if valid.size else None}
 
@@ -140,19 +140,19 @@ async def _plan(request: Request, state: StateDep, execute: bool, top_k: int) ->
     view = _view(request)
     lm = _check_ready(state, execute)
     if execute:
-        frame = view.frame  # the frame the operator looked at and planned on
-        if frame is None or view.last_answer is None:
+        if view.planned is None:
             raise ApiError(409, "no_plan", "execute: capture and plan first", None)
+        frame, seq = view.planned  # the frame the operator planned on and looked at
     else:
-        frame = await _frame(view, fresh=True)
+        frame, seq = await _frame(view, fresh=True)
     rid = request.scope.get("state", {}).get("request_id") or uuid.uuid4().hex
     t0 = time.perf_counter()
     # the work of POST /grasp (fsg_inference.routes.grasp): the pipeline, then with execute the
     # plan published on Zenoh
     result = await _in_thread(_work, state, _request_of(frame, execute, top_k), lm, rid, t0)
     answer = result.answer.model_dump(mode="json")
-    view.last_answer, view.last_answer_frame_seq = answer, view.frame_seq
-    return {"answer": answer, "frame": _frame_info(view, frame), "ms": round(1e3 * (time.perf_counter() - t0), 1)}
+    view.last_answer, view.last_answer_frame_seq, view.planned = answer, seq, (frame, seq)
+    return {"answer": answer, "frame": _frame_info(frame, seq), "ms": round(1e3 * (time.perf_counter() - t0), 1)}
 
 
 def router() -> APIRouter:
@@ -165,21 +165,22 @@ def router() -> APIRouter:
 
     @r.get("/ui/api/frame")
     async def frame_info(request: Request):
-        view = _view(request)
-        return _frame_info(view, await _frame(view))
+        return _frame_info(*await _frame(_view(request)))
 
     @r.get("/ui/api/frame/{kind}.png")
     async def frame_png(request: Request, kind: str):
         view = _view(request)
         if kind not in ("rgb", "depth"):
             raise ApiError(404, "not_found", f"kind: {kind[:16]!r} is not rgb or depth", "kind")
-        frame = view.frame if view.frame is not None else await _frame(view)
+        frame, seq = view.cached_frame()
+        if frame is None:
+            frame, seq = await _frame(view)
         if kind == "rgb":
             png = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
         else:
             png = depth_colour_png(frame.depth_m())
         return Response(png, media_type="image/png", headers={"Cache-Control": "no-store",
-                                                                  "X-Frame-Seq": str(view.frame_seq)})
+                                                                  "X-Frame-Seq": str(seq)})
 
     @r.post("/ui/api/plan")
     async def plan(request: Request, state: StateDep, top_k: int = 5):

@@ -36,12 +36,14 @@ async function refreshFrame(force = false) {
 }
 
 async function showFrame(info) {
-  const blob = await (await api(`/ui/api/frame/${state.kind}.png`)).blob();
+  const r = await api(`/ui/api/frame/${state.kind}.png`);
+  const blob = await r.blob();
   const img = $("frame");
   const old = img.src;
   img.src = URL.createObjectURL(blob);
   if (old) URL.revokeObjectURL(old);
-  state.frameSeq = info.seq; state.frame = info;
+  // the seq of the image itself (a newer frame may have arrived since `info`)
+  state.frameSeq = Number(r.headers.get("X-Frame-Seq") || info.seq); state.frame = info;
   $("stage").style.aspectRatio = `${info.width} / ${info.height}`;
   const rng = info.depth_range_m ? ` · depth ${info.depth_range_m[0].toFixed(3)}-${info.depth_range_m[1].toFixed(3)} m` : "";
   $("frame-info").textContent = `frame ${info.seq} · ${info.camera_id || "camera"} · ${info.width}x${info.height}` +
