@@ -74,7 +74,12 @@ class HandConstants:
     grip_depth: how far below the object's top the fingertips close in primitive 2 (35 mm: a lying
       6-7 cm bottle at its equator).
     agree_tol: agreement tolerance of h* and h_m for the "consistent" rule.
-    sigma_k: the plausible height range is h* +- sigma_k x h_sigma (dimensionless).
+    sigma_k: the plausible height range is h* +- sigma_k x h_sigma (dimensionless). Default 0: the
+      sigma is reported but the choice ignores it. Measured (README Table I, session 5's FSG,
+      120 trials): with sigma_k 2 the hand succeeded in 50 %, ignoring sigma in 87 %: the H head's
+      sigma (33-84 mm on flat and opaque objects) is wider than its error, so the palm-clearance
+      bound raised the closing height above flat objects. Set it (FSG_EXECUTOR_HAND__SIGMA_K) for a
+      model whose sigma is calibrated.
     finger_reach: how far below an object's top the palm lets the fingertips go. The soft gripper
       (fsg.sim.soft_gripper.SoftGripperParams) has its palm face 100.9 mm above the fingertips
       (8 mm slide + 50 + 40 mm finger links + 3 mm nail, leaning 0.05 rad inwards); 95 mm keeps
@@ -85,7 +90,7 @@ class HandConstants:
     h_c: float = 0.015
     grip_depth: float = 0.035
     agree_tol: float = 0.015
-    sigma_k: float = 2.0
+    sigma_k: float = 0.0
     finger_reach: float = 0.095
 
     def __post_init__(self):

@@ -8,7 +8,7 @@ from fsg.primitives import HandConstants, Primitive, PrimitiveChoice, select_pri
 from hypothesis import given
 from hypothesis import strategies as st
 
-HAND = HandConstants(z1=-0.004, h_c=0.015, grip_depth=0.025)
+HAND = HandConstants(z1=-0.004, h_c=0.015, grip_depth=0.025, sigma_k=2.0)  # the sigma policy on (default 0: off)
 
 
 def test_flat_below_threshold():

@@ -48,11 +48,11 @@ def truth_plan(world, body, spec, job_id=None, **kw):
 class Cell:
     """A worker (SimAdapter on its own SimWorld) and a client, on one free loopback port."""
 
-    def __init__(self, tmp_path, queue_capacity=4, hold_s=2.0, executor_id="exec1"):
+    def __init__(self, tmp_path, queue_capacity=4, hold_s=2.0, executor_id="exec1", sigma_k=None):
         from fsg.sim.scene import SimWorld
         from fsg_executor.adapters.sim import SimAdapter
         from fsg_executor.client import ExecutorClient
-        from fsg_executor.config import ExecutorConfig, ZenohSettings
+        from fsg_executor.config import ExecutorConfig, HandSettings, ZenohSettings
         from fsg_executor.grasp_sequence import MotionConfig
         from fsg_executor.worker import Worker
         self.port = free_port()
@@ -62,7 +62,8 @@ class Cell:
         self.config = ExecutorConfig(executor_id=executor_id, queue_capacity=queue_capacity,
                                      journal_path=tmp_path / f"journal-{self.port}.sqlite",
                                      zenoh=ZenohSettings(listen=[self.endpoint]),
-                                     motion=MotionConfig(hold_s=hold_s))
+                                     motion=MotionConfig(hold_s=hold_s),
+                                     **({} if sigma_k is None else {"hand": HandSettings(sigma_k=sigma_k)}))
         self.worker = Worker(self.config, self.adapter).start()
         self.client = ExecutorClient("cell1", connect=[self.endpoint])
         self.client.wait_for_executor(executor_id, timeout=15)
@@ -76,5 +77,13 @@ class Cell:
 @pytest.fixture
 def cell(tmp_path):
     c = Cell(tmp_path)
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def sigma_cell(tmp_path):
+    """A cell whose hand follows the height's sigma (sigma_k 2; the default 0 ignores it)."""
+    c = Cell(tmp_path, sigma_k=2.0)
     yield c
     c.close()

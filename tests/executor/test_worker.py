@@ -205,36 +205,36 @@ def test_liveliness_disappears_when_the_worker_stops(tmp_path):
         c.world.close()
 
 
-def test_plan_sigma_straddling_h_c_grasps_from_the_table(cell):
+def test_plan_sigma_straddling_h_c_grasps_from_the_table(sigma_cell):
     """A plan's heights.sigma_m reaches select_primitive: a 13 mm cap whose range straddles h_c is
     grasped by primitive 2 from the table while lifting."""
     from fsg.primitives import select_primitive
     from fsg.schemas import PlanHeights
 
     cap = family_spec("metal_cap")
-    body = place(cell.world, cap, x=-0.04, y=0.03)
-    plan = truth_plan(cell.world, body, cap)
+    body = place(sigma_cell.world, cap, x=-0.04, y=0.03)
+    plan = truth_plan(sigma_cell.world, body, cap)
     h = plan.heights.predicted_m
     plan.heights = PlanHeights(predicted_m=h, measured_m=h, sigma_m=0.004)
-    ev = cell.client.execute(plan, timeout=60)
+    ev = sigma_cell.client.execute(plan, timeout=60)
     assert _states(ev) == FULL, [(e.state.value, e.reason) for e in ev]
-    assert select_primitive(h, h, cell.config.hand.constants()).primitive == 1  # without sigma: primitive 1
+    assert select_primitive(h, h, sigma_cell.config.hand.constants()).primitive == 1  # without sigma: primitive 1
     assert ev[3].primitive.id == 2 and ev[3].detail["close_while_lifting"] is True
-    assert ev[3].primitive.close_height_m == pytest.approx(cell.config.hand.z1)
+    assert ev[3].primitive.close_height_m == pytest.approx(sigma_cell.config.hand.z1)
     assert "straddles h_c" in ev[3].primitive.reason
 
 
-def test_plan_sigma_closes_a_bottle_of_uncertain_height_deeper(cell):
+def test_plan_sigma_closes_a_bottle_of_uncertain_height_deeper(sigma_cell):
     """A bottle without a depth reading and sigma 10 mm closes 2 sigma deeper than without sigma."""
     from fsg.schemas import PlanHeights
 
     tall = family_spec("bottle")
-    body = place(cell.world, tall, x=0.05, y=0.0)
-    plan = truth_plan(cell.world, body, tall)
+    body = place(sigma_cell.world, tall, x=0.05, y=0.0)
+    plan = truth_plan(sigma_cell.world, body, tall)
     h = plan.heights.predicted_m
     plan.heights = PlanHeights(predicted_m=h, measured_m=None, sigma_m=0.01)
-    ev = cell.client.execute(plan, timeout=60)
+    ev = sigma_cell.client.execute(plan, timeout=60)
     assert _states(ev) == FULL, [(e.state.value, e.reason) for e in ev]
-    hand = cell.config.hand
+    hand = sigma_cell.config.hand
     assert ev[3].primitive.close_height_m == pytest.approx(hand.z1 + h - 0.02 - hand.grip_depth, abs=1e-6)
     assert "sigma 10.0 mm" in ev[3].primitive.reason
