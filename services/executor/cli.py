@@ -167,6 +167,7 @@ def _cmd_status(args) -> int:
     with _client(args) as c:
         key = keys.status(cell, args.job) if args.job else keys.status_all(cell)
         sub = c.session.declare_subscriber(key, on_sample)
+        print(f"listening on {key}", file=sys.stderr, flush=True)
         try:
             if args.follow:
                 signal.signal(signal.SIGTERM, lambda *_: done.set())

@@ -25,19 +25,28 @@ def test_commands_are_registered():
 
 
 def test_status_follow_prints_the_events_of_the_cell(cell):
-    cmd = [sys.executable, "-m", "fsg.cli", "status", "--connect", cell.endpoint, "--timeout", "20",
+    # --job: the command exits at the job's final event; the timeout only bounds a job that never ends
+    cmd = [sys.executable, "-m", "fsg.cli", "status", "--connect", cell.endpoint, "--timeout", "90",
            "--job", "printed-job"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        time.sleep(2.0)  # the subscriber process starts and connects
+        t_end = time.monotonic() + 60  # the subscriber process starts, connects and says so
+        head = []
+        while time.monotonic() < t_end:
+            ln = proc.stdout.readline()
+            head.append(ln)
+            if not ln or ln.startswith("listening on "):
+                break
+        assert head and head[-1].startswith("listening on "), "".join(head)
+        time.sleep(0.5)  # the subscription reaches the executor's peer
         spec = family_spec("box")
         body = place(cell.world, spec)
         cell.client.execute(truth_plan(cell.world, body, spec, job_id="printed-job"), timeout=60)
-        out, _ = proc.communicate(timeout=30)
+        out, _ = proc.communicate(timeout=100)
     finally:
         if proc.poll() is None:
             proc.kill()
-    lines = [ln for ln in out.splitlines() if "printed-job" in ln]
+    lines = [ln for ln in out.splitlines() if "printed-job" in ln and not ln.startswith("listening on ")]
     assert any("succeeded" in ln for ln in lines), out
     assert any("closing primitive=normal" in ln for ln in lines), out
 
