@@ -19,14 +19,12 @@ K [r1 r2 t] of the pose, supersampled 4x and averaged down.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
-from .source import CameraInputError
+from .source import CameraInputError, read_json_file
 
 KINDS = ("charuco", "aprilgrid")
 
@@ -118,12 +116,7 @@ class BoardSpec:
 
 
 def load_board_file(path) -> BoardSpec:
-    try:
-        return BoardSpec.from_json(json.loads(Path(path).read_text()), str(path))
-    except FileNotFoundError:
-        raise CameraInputError(f"{path}: board file missing") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CameraInputError(f"{path}: not a JSON board file ({exc})") from None
+    return BoardSpec.from_json(read_json_file(path, "board"), str(path))
 
 
 def detect(spec: BoardSpec, board, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..geometry import CameraIntrinsics, GeometryError, check_rigid
 from .board import BoardSpec, detect
-from .source import CameraInputError
+from .source import CameraInputError, read_json_file
 
 log = logging.getLogger("fsg.camera.calibration")
 SCHEMA_VERSION = 1
@@ -203,14 +203,7 @@ class CalibrationFile:
 def read_calibration(path) -> CalibrationFile:
     """Read a calibration file; CameraInputError names the file and the field."""
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise CameraInputError(f"{p}: calibration file missing") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CameraInputError(f"{p}: not a JSON calibration file ({exc})") from None
-    if not isinstance(doc, dict):
-        raise CameraInputError(f"{p}: must be a JSON object")
+    doc = read_json_file(p, "calibration", object_hint="")
     if doc.get("schema_version", SCHEMA_VERSION) != SCHEMA_VERSION:
         raise CameraInputError(f"{p}: schema_version {doc.get('schema_version')!r} unsupported (this reads {SCHEMA_VERSION})")
     if "T_world_camera" not in doc:

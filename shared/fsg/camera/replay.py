@@ -32,7 +32,7 @@ import numpy as np
 
 from ..frames import RGBDFrame
 from ..geometry import CameraIntrinsics, GeometryError, check_rigid
-from .source import CameraInputError
+from .source import CameraInputError, read_json_file
 
 DEFAULT_FPS = 10.0
 FILES = ("rgb.png", "depth.png", "camera.json")
@@ -50,14 +50,7 @@ def read_camera_json(path: Path) -> dict:
 
     from ..schemas import CameraInfo
 
-    try:
-        raw = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise CameraInputError(f"{path}: missing") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CameraInputError(f"{path}: not a JSON file ({exc})") from None
-    if not isinstance(raw, dict):
-        raise CameraInputError(f"{path}: must be a JSON object with fx, fy, cx, cy, depth_scale")
+    raw = read_json_file(path, object_hint=" with fx, fy, cx, cy, depth_scale")
     try:
         info = CameraInfo.model_validate(raw)
     except ValidationError as exc:

@@ -9,6 +9,8 @@ capture stamp in nanoseconds since the Unix epoch.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from ..frames import RGBDFrame
@@ -24,6 +26,22 @@ class DeviceLost(CameraError):
 
 class CameraInputError(ValueError):
     """Bad configuration or recorded data; the message names the file or the field."""
+
+
+def read_json_file(path, kind: str = "", object_hint: str | None = None):
+    """The parsed JSON of the file at `path`; CameraInputError names the file ("<path>: <kind> file
+    missing", "not a JSON <kind> file"). With `object_hint` the document must be a JSON object
+    ("must be a JSON object" + object_hint otherwise)."""
+    noun = f"{kind} file" if kind else "file"
+    try:
+        doc = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise CameraInputError(f"{path}: {noun + ' ' if kind else ''}missing") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CameraInputError(f"{path}: not a JSON {noun} ({exc})") from None
+    if object_hint is not None and not isinstance(doc, dict):
+        raise CameraInputError(f"{path}: must be a JSON object{object_hint}")
+    return doc
 
 
 @runtime_checkable
