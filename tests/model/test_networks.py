@@ -184,3 +184,10 @@ def test_fsg_with_plain_convolutions_for_the_doconv_ab(tmp_path):
     torch.save({"model_name": "fsg", "state_dict": plain.state_dict(), "config": {"doconv": False}}, tmp_path / "c.pt")
     back = load_checkpoint(tmp_path / "c.pt")
     assert not has_doconv(back)
+
+
+def test_architecture_summary_follows_the_runs_doconv_choice():
+    plain = architecture_summary("fsg", doconv=False)
+    assert plain["doconv_in_training"] is False and plain["params_training"] == plain["params"]
+    do = architecture_summary("fsg")
+    assert do["doconv_in_training"] is True and do["params_training"] > do["params"] == plain["params"]

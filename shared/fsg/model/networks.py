@@ -152,12 +152,13 @@ def gflops(model: nn.Module, size: int = INPUT_SIZE) -> float:
     return total / 1e9
 
 
-def architecture_summary(name: str) -> dict:
-    """Architecture block of the model card: layers, filters, params (inference), GFLOP at 300x300."""
+def architecture_summary(name: str, doconv: bool | None = None) -> dict:
+    """Architecture block of the model card: layers, filters, params (inference), GFLOP at 300x300;
+    `doconv` as build_model (the run's choice; None: the spec's)."""
     from .doconv import fold_doconv
 
-    spec = SPECS[name]
-    m = fold_doconv(build_model(name))
+    spec = SPECS[name] if doconv is None else replace(SPECS[name], doconv=bool(doconv))
+    m = fold_doconv(build_model(name, doconv))
     f0, f1, f2, f3 = spec.filters
     return {
         "family": "GG-CNN2",
@@ -172,6 +173,6 @@ def architecture_summary(name: str) -> dict:
         ],
         "doconv_in_training": spec.doconv,
         "params": count_params(m),
-        "params_training": count_params(build_model(name)),
+        "params_training": count_params(build_model(name, doconv)),
         "gflop_300x300": round(gflops(m), 3),
     }

@@ -11,7 +11,7 @@ from fsg.postprocess import HEIGHT_SIGMA_ENCODING
 CARD_VERSION = "1"
 
 
-def base_card(name: str, version: str = "1.0.0") -> dict:
+def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None) -> dict:
     from fsg.model import architecture_summary
     from fsg.postprocess import DEFAULT_POSTPROCESS
 
@@ -22,7 +22,7 @@ def base_card(name: str, version: str = "1.0.0") -> dict:
         "name": name,
         "version": version,
         "card_version": CARD_VERSION,
-        "architecture": architecture_summary(name),
+        "architecture": architecture_summary(name, doconv),
         "input": input_spec(name),
         "output": {
             "maps": list(spec.heads),
