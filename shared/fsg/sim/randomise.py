@@ -1,4 +1,4 @@
-"""The randomised world of `fsg data generate --world random` (generator fsg-sim-5).
+"""The randomised world of `fsg data generate --world random` (generator fsg-sim-6).
 
 One `WorldDraw` per scene, drawn from the scene's seeded generator and stored with the scene
 (`draw` field, JSON), holds everything that varies besides the objects:
@@ -10,7 +10,9 @@ One `WorldDraw` per scene, drawn from the scene's seeded generator and stored wi
   the image;
 - extrinsic error: the recorded T_world_camera and table plane are off the true ones by up to
   0.5 deg and 3 mm (a calibration / plane fit is never exact);
-- appearance: table kind (`TABLE_KINDS`: grey, white, black, wood, green mat) and colour jitter,
+- appearance: table kind (`TABLE_KINDS`: grey, white, black, wood, green mat) and colour jitter
+  (40 % of tables any colour instead), a pattern on top (fsg.sim.table_patterns: planks, grid
+  lines, stripes, dots, stains, speckle, decals; plain for 3 in 11),
   light direction, ambient / diffuse / specular share, TinyRenderer shadows, exposure, white
   balance, gamma, RGB noise;
 - sensor: "fuzzy" (the parametric model, `SensorConfig` fields drawn from `SENSOR_RANGES`) or
@@ -31,6 +33,7 @@ import numpy as np
 
 from ..geometry import CameraIntrinsics, PinholeCamera
 from .sensor import SensorConfig
+from .table_patterns import draw_pattern, random_colour
 
 #: (name, width, height, fx, fy, cx, cy, stereo baseline m): colour-stream intrinsics of common
 #: RGB-D cameras (nominal values of their data sheets' fields of view).
@@ -49,6 +52,8 @@ TABLE_KINDS = {
     "wood": (0.62, 0.48, 0.34), "green_mat": (0.18, 0.42, 0.30),
 }
 OOD_TABLE_KINDS = {"red_checker": (0.70, 0.16, 0.12)}
+#: share of random-world tables whose colour is any colour (random_colour), not a kind's jittered one.
+RANDOM_TABLE_COLOUR_P = 0.4
 #: SensorConfig field -> (low, high) drawn uniformly per scene (the defaults lie inside).
 SENSOR_RANGES = {
     "sigma_1m": (0.0008, 0.0030), "bias_sigma_1m": (0.0004, 0.0020), "bias_scale_px": (30.0, 90.0),
@@ -73,6 +78,7 @@ class WorldDraw:
                                                            "plane_tilt_deg": [0.0, 0.0], "plane_offset_m": 0.0})
     table: str | None = "wood"  # None: keep the world's own table appearance
     table_rgb: tuple | None = (0.62, 0.48, 0.34)
+    table_pattern: str | None = None  # fsg.sim.table_patterns.TABLE_PATTERNS; None: the kind's own texture
     light: dict = field(default_factory=lambda: {"direction": [0.3, 0.2, 1.0], "ambient": 0.55, "diffuse": 0.45,
                                                  "specular": 0.05, "shadow": 0})
     exposure: float = 1.0
@@ -171,6 +177,9 @@ def draw_world(rng: np.random.Generator, sensor: str = "fuzzy", table_kinds: dic
     kinds = table_kinds or TABLE_KINDS
     name = sorted(kinds)[int(rng.integers(len(kinds)))]
     rgb = np.clip(np.asarray(kinds[name]) + rng.uniform(-0.06, 0.06, 3), 0, 1)
+    if rng.uniform() < RANDOM_TABLE_COLOUR_P:  # a mat / board of any colour instead of the kind's
+        rgb = random_colour(rng)
+    pattern = draw_pattern(rng)
     el, az = math.radians(rng.uniform(30, 90)), rng.uniform(-math.pi, math.pi)
     light = {"direction": [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)],
              "ambient": float(rng.uniform(0.35, 0.75)), "diffuse": float(rng.uniform(0.25, 0.6)),
@@ -187,7 +196,7 @@ def draw_world(rng: np.random.Generator, sensor: str = "fuzzy", table_kinds: dic
         params = draw_stereo_params(d)
         params.update(noise_sigma=float(rng.uniform(0.005, 0.02)), dot_density=float((0.10, 0.15, 0.20)[int(rng.integers(3))]),
                       ambient=float(rng.uniform(0.15, 0.35)))
-    return replace(d, table=name, table_rgb=tuple(float(v) for v in rgb), light=light,
+    return replace(d, table=name, table_rgb=tuple(float(v) for v in rgb), table_pattern=pattern, light=light,
                    exposure=float(rng.uniform(0.7, 1.3)),
                    white_balance=tuple(float(v) for v in rng.uniform(0.85, 1.15, 3)),
                    gamma=float(rng.uniform(0.85, 1.15)), rgb_noise=float(rng.uniform(1.0, 6.0)),

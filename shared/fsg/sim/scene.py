@@ -35,7 +35,8 @@ CAMERA_POS = (0.0, 0.0, 1.0)
 NEAR, FAR = 0.05, 3.0
 SENSORS = ("fuzzy", "ideal", "stereo")
 #: What `SimWorld.apply_draw` changes and `apply_draw(None)` gives back.
-_DRAWN_STATE = ("camera", "light", "sensor", "sensor_config", "stereo_config", "table_rgb", "table_kind")
+_DRAWN_STATE = ("camera", "light", "sensor", "sensor_config", "stereo_config", "table_rgb", "table_kind",
+                "table_pattern")
 DEFAULT_LIGHT = {"direction": (0.3, 0.2, 1.0), "ambient": 0.55, "diffuse": 0.45, "specular": 0.05, "shadow": 0}
 
 
@@ -152,6 +153,7 @@ class SimWorld:
         self.basket_id = self._build_basket()
         self.table_rgb = np.array([0.55, 0.45, 0.35])
         self.table_kind: str | None = None
+        self.table_pattern: str | None = None  # fsg.sim.table_patterns name (randomised world only)
         self.light = dict(DEFAULT_LIGHT)
         self.draw = None  # the WorldDraw of a randomised scene (fsg.sim.randomise), else None
         self.stereo_config = None  # fsg.sim.stereo.StereoConfig of a drawn stereo sensor (None: defaults)
@@ -186,6 +188,7 @@ class SimWorld:
         if draw.table is not None:
             self.table_rgb = np.asarray(draw.table_rgb, float)
             self.table_kind = draw.table
+            self.table_pattern = draw.table_pattern
         self.light = dict(draw.light)
         if draw.sensor not in SENSORS:
             raise ValueError(f"draw sensor must be one of {SENSORS}, got {draw.sensor!r}")
@@ -255,6 +258,7 @@ class SimWorld:
         self.table_rgb = np.clip(choices[int(rng.integers(len(choices)))] + rng.uniform(-0.06, 0.06, 3), 0, 1)
         self._texture_seed = int(rng.integers(2**31))
         self.table_kind = None
+        self.table_pattern = None
 
     # ------------------------------------------------------------------ objects
     def _shapes(self, spec: ObjectSpec) -> tuple[int, int]:
@@ -425,7 +429,8 @@ class SimWorld:
         rgb, depth_ideal, seg = self.render()
         static = (self.table_id, self.basket_id)
         materials = {b: s.material for b, s in self._specs.items()}
-        tex = table_texture(depth_ideal.shape, self.table_rgb, self._texture_seed, self.table_kind)
+        tex = table_texture(depth_ideal.shape, self.table_rgb, self._texture_seed, self.table_kind,
+                            self.table_pattern)
         rgb = composite_rgb(rgb, depth_ideal, seg, materials, self.camera.intrinsics, rng,
                             table_id=self.table_id, table_image=tex, cfg=self.sensor_config,
                             tints={b: s.rgba for b, s in self._specs.items()})

@@ -286,10 +286,17 @@ def _erf_approx(x: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- RGB
 
-def table_texture(shape, rgb, seed: int, kind: str | None = None) -> np.ndarray:
+def table_texture(shape, rgb, seed: int, kind: str | None = None, pattern: str | None = None) -> np.ndarray:
     """A procedural table-top image (H, W, 3) float32 in 0..1: base colour, grain and blotches;
     kind "green_mat" adds a cutting mat's grid lines, "red_checker" a printed checker pattern
-    (the out-of-distribution table), others (wood, grey, ...) streaks half of the time."""
+    (the out-of-distribution table), others (wood, grey, ...) streaks half of the time.
+    pattern (fsg.sim.table_patterns.TABLE_PATTERNS, the randomised world's draw) is painted on
+    top, from a generator of its own so the base texture of a seed is unchanged."""
+    if pattern is not None:
+        from .table_patterns import apply_pattern
+
+        base = table_texture(shape, rgb, seed, kind)
+        return np.clip(apply_pattern(base, pattern, np.random.default_rng([seed, 6])), 0.0, 1.0).astype(np.float32)
     rng = np.random.default_rng(seed)
     h, w = int(shape[0]), int(shape[1])
     base = np.asarray(rgb, np.float32)
