@@ -6,6 +6,7 @@
         c.cancel(job_id); c.stop()                   # control
         c.state()                                    # ExecutorState of every executor
         frame = c.capture("sim0")                    # fsg.frames.RGBDFrame (simulation camera)
+        answer = c.grasp("cam0", top_k=3)            # POST /grasp's JSON, over Zenoh (fsg.grasp_query)
 
 Status is followed by a subscriber on `fsg/<cell>/status/<job_id>` plus a query of the
 executor's status queryable (latest event), so events missed before subscribing (or during a
@@ -110,6 +111,7 @@ class ExecutorClient:
                  session=None):
         import zenoh
         self.cell = cell
+        self._grasp = None  # fsg.grasp_query.ZenohGraspClient, made on the first grasp()
         self._own = session is None
         self.session = session or zenoh.open(zenoh_config(mode, list(connect or []),
                                                           list(listen or []) if mode == "peer" else None,
@@ -195,6 +197,16 @@ class ExecutorClient:
                 return decode_frame(r.ok.payload.to_bytes())
             raise RuntimeError(f"camera {camera_id}: {r.err.payload.to_bytes().decode(errors='replace')}")
         raise TimeoutError(f"camera {camera_id} did not answer within {timeout:.0f} s")
+
+    def grasp(self, camera_id: str | None = None, frame=None, **options) -> dict:
+        """Ranked grasps from the cell's inference service over Zenoh (`fsg/<cell>/grasp`): for the
+        latest frame of `camera_id` or for `frame` (fsg.frames.RGBDFrame); options and errors of
+        fsg.grasp_query.ZenohGraspClient.grasp_reply (top_k, model, execute, timeout s, ...)."""
+        from fsg.grasp_query import ZenohGraspClient
+
+        if self._grasp is None:
+            self._grasp = ZenohGraspClient(self.session, self.cell)
+        return self._grasp.grasp(camera_id, frame, **options)
 
     def reset_scene(self, executor_id: str, families: list[str], seed: int = 0, split: str = "test",
                     timeout: float = 30.0) -> list[dict]:

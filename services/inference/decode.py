@@ -7,6 +7,10 @@
 
 Image dimensions are read from the PNG / JPEG / NPY header before anything is decoded, so a
 decompression bomb is refused (413, `max_pixels`) without allocating its pixels.
+
+A frame that arrived decoded (the Zenoh grasp queryable, fsg_inference.zenoh_grasp: fsg.frames)
+passes arrays instead of bytes: rgb (H, W, 3) uint8, depth (H, W) float32 metres; they get the
+same size checks and no decoding.
 """
 
 from __future__ import annotations
@@ -76,6 +80,8 @@ def jpeg_header(data: bytes, field: str) -> tuple[int, int, int, int]:
 
 def header_size(data: bytes, field: str = "rgb") -> tuple[int, int] | None:
     """(width, height) of a PNG / JPEG from its header, None when it has none (decode reports why)."""
+    if isinstance(data, np.ndarray):
+        return int(data.shape[1]), int(data.shape[0])
     try:
         kind = sniff(data)
         if kind == "png":
@@ -104,7 +110,12 @@ def _imdecode(data: bytes, field: str) -> np.ndarray:
 
 
 def decode_rgb(data: bytes, max_pixels: int, field: str = "rgb") -> np.ndarray:
-    """PNG / JPEG bytes -> (H, W, 3) uint8 RGB."""
+    """PNG / JPEG bytes (or an already decoded array) -> (H, W, 3) uint8 RGB."""
+    if isinstance(data, np.ndarray):
+        if data.dtype != np.uint8 or data.ndim != 3 or data.shape[2] != 3:
+            raise bad_input(f"{field}: expected (H, W, 3) uint8, got {data.shape} {data.dtype}", field, "wrong_channels")
+        _check_pixels(data.shape[1], data.shape[0], max_pixels, field)
+        return data
     kind = sniff(data)
     if kind == "png":
         w, h, bits, colour = png_header(data, field)
@@ -161,7 +172,17 @@ def _npy_header(data: bytes, field: str) -> tuple[tuple[int, ...], bool, np.dtyp
 
 
 def decode_depth(data: bytes, depth_scale: float, max_pixels: int, field: str = "depth") -> np.ndarray:
-    """16-bit PNG or float32 .npy -> (H, W) float32 metres, invalid pixels 0."""
+    """16-bit PNG or float32 .npy (or an already decoded float32 metres array) -> (H, W) float32
+    metres, invalid pixels 0."""
+    if isinstance(data, np.ndarray):
+        if data.dtype != np.float32 or data.ndim != 2:
+            raise bad_input(f"{field}: expected (H, W) float32 metres, got {data.shape} {data.dtype}", field,
+                            "wrong_dtype")
+        _check_pixels(data.shape[1], data.shape[0], max_pixels, field)
+        depth = np.array(data, dtype=np.float32, order="C")  # own, writable copy
+        with np.errstate(invalid="ignore"):
+            depth[~(np.isfinite(depth) & (depth > 0))] = 0.0
+        return depth
     kind = sniff(data)
     if kind == "png":
         w, h, bits, colour = png_header(data, field)

@@ -3,7 +3,9 @@ service knows of the cell through it: whether a router / peer is reachable (a cl
 connecting peer's session reconnects by itself when the router comes back; `connected` follows),
 and which executors are alive (their liveliness tokens, `fsg/<cell>/executor/*`), so that
 execute=true answers 503 instead of a job id nobody receives. A session that cannot open at
-start-up (no router yet) is retried in the background every `retry_s` seconds."""
+start-up (no router yet) is retried in the background every `retry_s` seconds. Other parts of the
+service declare their entities on the same session (`on_open`: the grasp queryable,
+fsg_inference.zenoh_grasp), so the service is one Zenoh participant with one set of endpoints."""
 
 from __future__ import annotations
 
@@ -35,6 +37,7 @@ class PlanPublisher:
         self._retry: threading.Thread | None = None
         self.retry_s = 2.0
         self.error: str | None = None
+        self._on_open: list = []  # callables(session), run once the session is open
 
     def open(self) -> None:
         """Open the session; on failure keep retrying in a background thread until `close()`."""
@@ -58,6 +61,8 @@ class PlanPublisher:
             self._live_sub = self._session.liveliness().declare_subscriber(
                 keys.executor_liveliness_all(self.cell), self._on_liveliness, history=True)
             self.error = None
+            for fn in list(self._on_open):
+                fn(self._session)
             log.info("zenoh session open", extra={"key": self.key})
             if self._closed.is_set():  # closed while opening
                 self.close()
@@ -79,6 +84,12 @@ class PlanPublisher:
                 self._alive.add(eid)
             else:
                 self._alive.discard(eid)
+
+    def on_open(self, fn) -> None:
+        """Run `fn(session)` once the session is open (now, if it already is)."""
+        self._on_open.append(fn)
+        if self._session is not None and self._pub is not None:
+            fn(self._session)
 
     @property
     def needs_remote(self) -> bool:

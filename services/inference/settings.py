@@ -82,6 +82,11 @@ class Settings(BaseSettings):
     # A Zenoh JSON5 config file (TLS, user/password authentication: fsg.zenoh_config); the explicit
     # settings above are applied over it.
     zenoh_config: Path | None = None
+    # The queryable fsg/<cell>/grasp (fsg_inference.zenoh_grasp, fsg.grasp_query) on the same session,
+    # and this replica's own key fsg/<cell>/inference/<replica_id>/grasp with a liveliness token.
+    grasp_queryable: bool = True
+    replica_id: str | None = Field(default=None, max_length=128, pattern=r"^[A-Za-z0-9_.\-]+$")  # default <host>-<pid>
+    camera_timeout_s: float = Field(default=5.0, gt=0)  # a {"camera_id"} query's wait for the camera's frame
 
     log_json: bool = True
     log_level: str = "INFO"

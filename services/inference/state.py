@@ -1,6 +1,6 @@
 """What one app instance owns (`ServiceState`): settings, metrics, the model registry, the temporal
-filters, the worker pool and the Zenoh plan publisher; started and stopped by the app's lifespan.
-Handlers reach it through fsg_inference.deps."""
+filters, the worker pool, the Zenoh session (the plan publisher's) and the grasp queryable on it;
+started and stopped by the app's lifespan. Handlers reach it through fsg_inference.deps."""
 
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ class ServiceState:
         self.filters = TemporalFilters(settings.max_streams, int(settings.stream_state_mb * 2**20))
         self.pool: ThreadPoolExecutor | None = None
         self.publisher: PlanPublisher | None = None
+        self.grasp_queryable = None  # fsg_inference.zenoh_grasp.GraspQueryable (FSG_GRASP_QUERYABLE)
         self.admitted = 0  # requests holding a queue slot (body read, waiting for or in the pool)
         self.uploading = 0  # bodies being read (no slot yet)
         self._loader: threading.Thread | None = None
@@ -42,14 +43,21 @@ class ServiceState:
 
         self._loader = threading.Thread(target=load, name="fsg-model-loader", daemon=True)
         self._loader.start()
-        if s.execute_enabled:
+        if s.execute_enabled or s.grasp_queryable:  # one Zenoh session: the plans and the grasp queryable
             self.publisher = PlanPublisher(s.cell, s.zenoh_mode, s.zenoh_connect, s.zenoh_listen,
                                            s.zenoh_multicast_scouting, s.zenoh_config)
+            if s.grasp_queryable:
+                from .zenoh_grasp import GraspQueryable
+
+                self.grasp_queryable = GraspQueryable(self)
+                self.publisher.on_open(self.grasp_queryable.declare)
             self.publisher.open()
 
     def stop(self) -> None:
         if self._loader is not None:
             self._loader.join(timeout=60)
+        if self.grasp_queryable is not None:  # no new queries; the ones in hand answered first
+            self.grasp_queryable.close()
         if self.pool is not None:
             self.pool.shutdown(wait=True, cancel_futures=True)
         if self.publisher is not None:

@@ -19,7 +19,6 @@ def segment(value: str, what: str) -> str:
     return value
 
 
-
 def plans(cell: str = DEFAULT_CELL) -> str:
     """Grasp plans (GraspPlan JSON), put by the service or cell software."""
     return f"fsg/{segment(cell, 'cell')}/plans"
@@ -72,6 +71,43 @@ def camera_frame(cell: str, camera_id: str) -> str:
 def camera_frame_all(cell: str = DEFAULT_CELL) -> str:
     """Wildcard over the frame queryables of every camera of the cell."""
     return f"fsg/{segment(cell, 'cell')}/camera/*/frame"
+
+
+def camera_liveliness(cell: str, camera_id: str) -> str:
+    """Liveliness token of a camera node while its frames flow (fsg.camera.node)."""
+    return f"fsg/{segment(cell, 'cell')}/camera/{segment(camera_id, 'camera_id')}"
+
+
+def camera_liveliness_all(cell: str = DEFAULT_CELL) -> str:
+    return f"fsg/{segment(cell, 'cell')}/camera/*"
+
+
+def grasp(cell: str = DEFAULT_CELL) -> str:
+    """Queryable of every inference replica of the cell (declared complete): ranked grasps, the JSON
+    of POST /grasp, for a camera id or a frame (fsg.grasp_query). One replica answers a query."""
+    return f"fsg/{segment(cell, 'cell')}/grasp"
+
+
+def inference_liveliness(cell: str, replica_id: str) -> str:
+    """Liveliness token of one inference replica (its Zenoh session is up and serving)."""
+    return f"fsg/{segment(cell, 'cell')}/inference/{segment(replica_id, 'replica_id')}"
+
+
+def inference_liveliness_all(cell: str = DEFAULT_CELL) -> str:
+    return f"fsg/{segment(cell, 'cell')}/inference/*"
+
+
+def inference_grasp(cell: str, replica_id: str) -> str:
+    """Queryable of one replica only (the same answers as `grasp`): clients spread load with it."""
+    return f"{inference_liveliness(cell, replica_id)}/grasp"
+
+
+def replica_id_from_liveliness_key(key: str) -> str:
+    """The replica id of a `fsg/<cell>/inference/<replica_id>` liveliness key."""
+    parts = str(key).split("/")
+    if len(parts) != 4 or parts[0] != "fsg" or parts[2] != "inference":
+        raise ValueError(f"{key!r} is not an inference liveliness key")
+    return parts[3]
 
 
 def executor_id_from_liveliness_key(key: str) -> str:

@@ -69,7 +69,7 @@ def make_server(models_dir):
 
     def make(wait_ready: bool = True, **overrides) -> Server:
         kw = dict(models_dir=models_dir, intra_op_threads=1, warmup_runs=1, execute_enabled=False,
-                  log_level="WARNING")
+                  grasp_queryable=False, log_level="WARNING")
         kw.update(overrides)
         srv = Server(Settings(**kw)).start(wait_ready=wait_ready, timeout=60.0)
         started.append(srv)
