@@ -89,7 +89,11 @@ def register(sub) -> None:
     s.add_argument("--model", default="fsg")
     s.add_argument("--threads", type=int, default=0, help="the service's intra-op threads (0 = default)")
     s.add_argument("--workers", type=int, default=1, help="the service's worker threads")
-    s.add_argument("--concurrency", type=int, nargs="+", default=[1, 2, 4, 8])
+    s.add_argument("--concurrency", type=int, nargs="+", default=None,
+                   help="concurrency levels (default 1 2 4 8; with --transport zenoh 1 4 8)")
+    s.add_argument("--transport", choices=["http", "zenoh"], default="http",
+                   help="zenoh: grasp queries over Zenoh with 1 and 2 replicas, next to HTTP (serve_zenoh)")
+    s.add_argument("--replicas", type=int, nargs="+", default=[1, 2], help="--transport zenoh: replica counts")
     add_runtime_args(s, "auto", "auto")
     s.set_defaults(func=_serve)
 
@@ -165,12 +169,23 @@ def _model(args) -> int:
 
 
 def _serve(args) -> int:
+    if getattr(args, "transport", "http") == "zenoh":
+        from . import serve_zenoh
+
+        if any(n < 1 for n in args.replicas):
+            print("error: --replicas must be >= 1", file=sys.stderr)
+            return 2
+        return int(serve_zenoh.main(json_path=args.json or str(Path(args.out) / "serve_zenoh_bench.json"),
+                                    seed=args.seed, requests=args.requests, models_dir=args.models, model=args.model,
+                                    threads=args.threads, workers=args.workers,
+                                    concurrencies=args.concurrency or [1, 4, 8], replica_counts=args.replicas,
+                                    provider=args.provider, precision=args.precision) or 0)
     from . import serve_bench
 
     return int(serve_bench.main(json_path=args.json or str(Path(args.out) / "serve_bench.json"),
                                 seed=args.seed, requests=args.requests, models_dir=args.models,
                                 model=args.model, threads=args.threads, workers=args.workers,
-                                concurrencies=args.concurrency, provider=args.provider,
+                                concurrencies=args.concurrency or [1, 2, 4, 8], provider=args.provider,
                                 precision=args.precision) or 0)
 
 
