@@ -19,7 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
-from fsg.preprocess import PreprocessError, TemporalFilter, ensure_plane, normalise_input, view_depth
+from fsg.preprocess import (
+    FilterConfig,
+    PreprocessError,
+    TemporalFilter,
+    ensure_plane,
+    normalise_input,
+    view_depth,
+)
 from fsg.schemas import (
     CameraInfo,
     FrameInfo,
@@ -72,6 +79,7 @@ class StreamState:
 
 
 PLANE_REFIT_FRAMES = 30
+DEVICE_FILTERED = FilterConfig(spatial=False)  # camera.depth_filtered: the device filtered it already
 
 
 class TemporalFilters:
@@ -226,14 +234,14 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
             if req.stream:
                 st = filters.get(req.stream)
                 with st.lock:
-                    d = st.temporal(depth)
+                    d = depth if cam.depth_filtered else st.temporal(depth)
                     filters.account(req.stream)
                     plane = _stream_plane(st, cam, d, k)
             else:
                 d = depth
                 plane = _plane(cam, d, k)
             view = network_view(k, plane, size, card_resolution(card.input), roi_xy=xy)
-            _, filled = view_depth(d, view)
+            _, filled = view_depth(d, view, DEVICE_FILTERED if cam.depth_filtered else FilterConfig())
         except (PreprocessError, ViewError) as exc:
             raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
     finally:

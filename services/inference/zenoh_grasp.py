@@ -50,13 +50,16 @@ def default_replica_id() -> str:
 
 def request_of_frame(frame: RGBDFrame, opts: GraspOptions) -> GraspRequest:
     """The pipeline's request for a decoded frame: its arrays (rgb uint8, depth float32 metres) and
-    the camera JSON of its header (intrinsics px, depth scale, T_world_camera, table plane)."""
+    the camera JSON of its header (intrinsics px, depth scale, T_world_camera, table plane, and
+    depth_filtered: the service's filters off for it)."""
     k = frame.intrinsics
     cam: dict = {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "depth_scale": k.depth_scale}
     if frame.T_world_camera is not None:
         cam["T_world_camera"] = np.asarray(frame.T_world_camera, dtype=float).tolist()
     if frame.table_plane is not None:
         cam["table_plane"] = [float(x) for x in frame.table_plane]
+    if frame.depth_filtered:
+        cam["depth_filtered"] = True
     return GraspRequest(frame.rgb, frame.depth_m(), json.dumps(cam).encode(), top_k=opts.top_k, roi=opts.roi,
                         overlay=opts.overlay, execute=opts.execute, stream=opts.stream)
 

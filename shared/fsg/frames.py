@@ -6,7 +6,8 @@ All fields little-endian. A fixed 256-byte header, then the RGB payload, then th
 |-------:|-------------|--------------------------------------------------------------|
 | 0      | char[4]     | magic "FSGF"                                                 |
 | 4      | uint16      | layout version (1)                                           |
-| 6      | uint16      | flags: bit0 T_world_camera present, bit1 table plane present |
+| 6      | uint16      | flags: bit0 T_world_camera present, bit1 table plane present,|
+|        |             | bit2 depth already filtered on the device                    |
 | 8      | uint32      | width W (px)                                                 |
 | 12     | uint32      | height H (px)                                                |
 | 16     | uint8       | rgb encoding: 1 = rgb8 (H*W*3 bytes, row-major, R G B)       |
@@ -39,6 +40,7 @@ LAYOUT_VERSION = 1
 HEADER_SIZE = 256
 _HEADER = struct.Struct("<4sHHIIBBHIQ4dd16d4dQQ8s")
 assert _HEADER.size == HEADER_SIZE
+FLAG_T, FLAG_PLANE, FLAG_DEPTH_FILTERED = 1, 2, 4
 RGB8 = 1
 DEPTH_F32 = 1
 DEPTH_U16 = 2
@@ -51,7 +53,9 @@ class FrameError(ValueError):
 
 @dataclass
 class RGBDFrame:
-    """rgb (H, W, 3) uint8; depth (H, W) float32 metres or uint16 units; camera info."""
+    """rgb (H, W, 3) uint8; depth (H, W) float32 metres or uint16 units; camera info.
+    depth_filtered: the device already filtered the depth (e.g. RealSense post-processing), so the
+    service skips its own spatial and temporal filters for it (CameraInfo.depth_filtered)."""
 
     rgb: np.ndarray
     depth: np.ndarray
@@ -60,6 +64,7 @@ class RGBDFrame:
     table_plane: tuple[float, float, float, float] | None = None
     stamp_ns: int = 0
     camera_id: str = ""
+    depth_filtered: bool = False
 
     def depth_m(self) -> np.ndarray:
         """Depth in metres, float32, invalid pixels 0."""
@@ -88,11 +93,13 @@ def encode_frame(frame: RGBDFrame) -> bytes:
     T = np.eye(4)
     if frame.T_world_camera is not None:
         T = check_rigid(frame.T_world_camera)
-        flags |= 1
+        flags |= FLAG_T
     plane = (0.0, 0.0, 0.0, 0.0)
     if frame.table_plane is not None:
         plane = tuple(float(x) for x in frame.table_plane)
-        flags |= 2
+        flags |= FLAG_PLANE
+    if frame.depth_filtered:
+        flags |= FLAG_DEPTH_FILTERED
     k = frame.intrinsics
     cam_id = frame.camera_id.encode("ascii", "replace")[:8]
     header = _HEADER.pack(MAGIC, LAYOUT_VERSION, flags, w, h, RGB8, enc, 0, 0,
@@ -130,5 +137,6 @@ def decode_frame(payload: bytes) -> RGBDFrame:
     depth = np.frombuffer(buf, dtype, w * h, HEADER_SIZE + rgb_len).reshape(h, w)
     depth = depth.astype(np.float32 if depth_enc == DEPTH_F32 else np.uint16)
     intr = CameraIntrinsics(fx, fy, cx, cy, w, h, ds)
-    return RGBDFrame(rgb, depth, intr, check_rigid(T) if flags & 1 else None,
-                     plane if flags & 2 else None, stamp, cam_id.rstrip(b"\0").decode("ascii", "replace"))
+    return RGBDFrame(rgb, depth, intr, check_rigid(T) if flags & FLAG_T else None,
+                     plane if flags & FLAG_PLANE else None, stamp, cam_id.rstrip(b"\0").decode("ascii", "replace"),
+                     bool(flags & FLAG_DEPTH_FILTERED))

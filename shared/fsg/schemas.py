@@ -56,7 +56,9 @@ def _check_rigid_rows(m: list[list[float]]) -> list[list[float]]:
 class CameraInfo(Message):
     """The `camera` multipart field: intrinsics (px), depth scale (m per uint16 unit),
     optional camera-to-world 4x4 (row-major, p_world = T p_camera) and table plane
-    (a, b, c, d in the camera frame, a x + b y + c z + d = 0)."""
+    (a, b, c, d in the camera frame, a x + b y + c z + d = 0); depth_filtered: the depth was
+    already filtered on the device (RealSense post-processing), so the service applies neither its
+    spatial nor its temporal filter (`stream`) to it."""
 
     fx: PositiveFloat
     fy: PositiveFloat
@@ -65,6 +67,7 @@ class CameraInfo(Message):
     depth_scale: PositiveFloat = 0.001
     T_world_camera: list[list[FiniteFloat]] | None = None
     table_plane: list[FiniteFloat] | None = None
+    depth_filtered: bool = False
 
     @field_validator("T_world_camera")
     @classmethod

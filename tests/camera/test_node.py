@@ -9,10 +9,11 @@ import threading
 import numpy as np
 import pytest
 from fsg import keys
-from fsg.camera.node import CameraNode, camera_liveliness
+from fsg.camera.node import CameraNode
 from fsg.camera.replay import ReplaySource
 from fsg.camera.source import CameraInputError
 from fsg.frames import decode_frame
+from fsg.keys import camera_liveliness
 
 from .conftest import client_session, endpoint, node_conf, query_frame, wait_until
 

@@ -10,10 +10,11 @@ import re
 import numpy as np
 import pytest
 from fsg import keys
-from fsg.camera.node import CameraNode, camera_liveliness
+from fsg.camera.node import CameraNode
 from fsg.camera.realsense import RealSenseSource
 from fsg.camera.source import CameraError, CameraInputError, DeviceLost
 from fsg.frames import decode_frame
+from fsg.keys import camera_liveliness
 
 from . import fake_realsense as fake
 from .conftest import client_session, endpoint, node_conf, query_frame, wait_until
@@ -100,6 +101,7 @@ def test_frames_carry_the_device_intrinsics_scale_and_alignment(device):
     assert f.depth_m()[240, 320] == pytest.approx(0.96, abs=1e-3) and f.depth_m()[0, 0] == 0
     assert fake.LAST["aligned_to"] is fake.stream.color and fake.LAST["filtered"] == ()
     assert "serial 123456789012" in src.describe() and "device filters off" in src.describe()
+    assert f.depth_filtered is False  # the service filters this depth itself
     src.close()
     assert not device.streaming
 
@@ -107,9 +109,24 @@ def test_frames_carry_the_device_intrinsics_scale_and_alignment(device):
 def test_device_filters_run_before_the_alignment(device):
     src = RealSenseSource(rs=fake.module(), filters=True)
     src.open()
-    src.read(1.0)
+    f = src.read(1.0)
     assert fake.LAST["filtered"] == ("to_disparity", "spatial", "temporal", "to_depth", "hole_filling")
+    assert f.depth_filtered is True  # so the service skips its own filters
     src.close()
+
+
+def test_a_device_filtered_stream_says_so_in_every_served_frame(device):
+    ep = endpoint()
+    with CameraNode(RealSenseSource(rs=fake.module(), filters=True), "rscell", "cam0", node_conf(ep)) as node:
+        assert node.wait_streaming(5.0)
+        s = client_session(ep)
+        try:
+            payload, err = None, None
+            assert wait_until(lambda: query_frame(s, keys.camera_frame("rscell", "cam0"))[0] is not None, 10.0)
+            payload, err = query_frame(s, keys.camera_frame("rscell", "cam0"))
+        finally:
+            s.close()
+    assert err is None and decode_frame(payload).depth_filtered is True
 
 
 def test_open_errors(device):

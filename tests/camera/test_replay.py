@@ -26,6 +26,15 @@ def test_write_then_read_round_trips_every_field(tmp_path):
     cam = json.loads((tmp_path / "0" / "camera.json").read_text())
     from fsg.schemas import CameraInfo
     CameraInfo.model_validate(cam)  # the POST /grasp camera JSON
+    assert g.depth_filtered is False and "depth_filtered" not in cam
+
+
+def test_a_device_filtered_recording_keeps_its_flag(tmp_path):
+    f = synthetic_frames(1)[0]
+    f.depth_filtered = True
+    write_frame(tmp_path / "0", f)
+    assert json.loads((tmp_path / "0" / "camera.json").read_text())["depth_filtered"] is True
+    assert read_frame_dir(tmp_path / "0").depth_filtered is True
 
 
 def test_float_depth_is_stored_in_depth_scale_units(tmp_path):

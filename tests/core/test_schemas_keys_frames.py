@@ -91,6 +91,11 @@ def test_keys():
     assert keys.job_id_from_status_key(keys.status("c", "j1")) == "j1"
     assert keys.executor_state("c", "ex") == "fsg/c/executor/ex/state"
     assert keys.camera_frame("c", "sim") == "fsg/c/camera/sim/frame"
+    assert keys.camera_liveliness("c", "cam0") == "fsg/c/camera/cam0"  # the camera node's token
+    assert keys.grasp("c") == "fsg/c/grasp" and keys.inference_grasp("c", "r1") == "fsg/c/inference/r1/grasp"
+    assert keys.replica_id_from_liveliness_key(keys.inference_liveliness("c", "r1")) == "r1"
+    with pytest.raises(ValueError):
+        keys.replica_id_from_liveliness_key("fsg/c/executor/r1")
     with pytest.raises(ValueError):
         keys.status("c", "a/b")
     with pytest.raises(ValueError):
@@ -113,6 +118,15 @@ def test_frame_roundtrip(dtype):
     assert np.allclose(g.T_world_camera, T) and g.table_plane == (0.0, 0.0, -1.0, 1.0)
     # the header is plain little-endian: a non-Python reader can parse it with the documented offsets
     assert blob[:4] == b"FSGF" and struct.unpack_from("<II", blob, 8) == (64, 48)
+    assert g.depth_filtered is False and struct.unpack_from("<H", blob, 6)[0] == 3
+
+
+def test_frame_says_its_depth_was_filtered_on_the_device():
+    f = RGBDFrame(np.zeros((4, 4, 3), np.uint8), np.ones((4, 4), np.uint16), D435_640x480, depth_filtered=True)
+    blob = encode_frame(f)
+    assert struct.unpack_from("<H", blob, 6)[0] == 4  # flags bit2, no extrinsic, no plane
+    g = decode_frame(blob)
+    assert g.depth_filtered is True and g.T_world_camera is None and g.table_plane is None
 
 
 def test_frame_errors():

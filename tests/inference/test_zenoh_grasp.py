@@ -180,3 +180,16 @@ def test_queries_count_in_the_services_metrics(zsrv, zc):
     before = _grasps_returned(zsrv.url)
     answer = zc.grasp("cam0", top_k=2, timeout=30)
     assert _grasps_returned(zsrv.url) == before + len(answer["grasps"]) == before + 2
+
+
+def test_a_device_filtered_frame_skips_the_services_filters_over_zenoh_too(zsrv, zc):
+    rgb, depth = box_scene(seed=8)
+    cam = {**D435, "T_world_camera": T_WORLD_CAMERA, "table_plane": PLANE, "depth_filtered": True}
+    r = httpx.post(zsrv.url + "/grasp", params={"top_k": 3}, timeout=60,
+                   files=files_for(png_rgb(rgb), npy_bytes(depth), cam, "depth.npy"))
+    assert r.status_code == 200, r.text
+    k = CameraIntrinsics(D435["fx"], D435["fy"], D435["cx"], D435["cy"], 640, 480, 0.001)
+    frame = RGBDFrame(rgb, depth, k, np.array(T_WORLD_CAMERA, float), tuple(PLANE), depth_filtered=True)
+    _same(zc.grasp(frame=frame, top_k=3, timeout=30), r.json())
+    frame.depth_filtered = False  # the service's spatial filter on again: another answer
+    assert zc.grasp(frame=frame, top_k=3, timeout=30)["grasps"] != r.json()["grasps"]

@@ -127,6 +127,8 @@ def _request_of(frame, execute: bool, top_k: int) -> GraspRequest:
     camera = json.loads(files["camera"][1])
     if frame.table_plane is not None:
         camera["table_plane"] = list(frame.table_plane)
+    if frame.depth_filtered:  # filtered on the device: the service's filters stay off
+        camera["depth_filtered"] = True
     return GraspRequest(files["rgb"][1], files["depth"][1], json.dumps(camera).encode(), top_k=top_k,
                         execute=execute)
 

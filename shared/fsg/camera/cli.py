@@ -82,7 +82,8 @@ def register(subparsers) -> None:
     run.add_argument("--fps", type=float, default=None, help="realsense: stream rate (default 30); replay: playback rate")
     run.add_argument("--serial", default=None, help="realsense: device serial number (default the first)")
     run.add_argument("--device-filters", action="store_true",
-                     help="realsense: the device's depth post-processing (then do not pass stream= to POST /grasp)")
+                     help="realsense: the device's depth post-processing; the frames say so and the service "
+                          "skips its own depth filters for them")
     run.add_argument("--no-loop", action="store_true", help="replay: stop at the end")
     run.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     run.set_defaults(func=_cmd_run)

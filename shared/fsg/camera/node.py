@@ -8,7 +8,7 @@ Zenoh entities (cell `C`, camera id `ID`):
   yet, device lost, or the last frame older than `max_age_s`);
 - optional periodic puts of the same payload on the same key (`publish_hz` > 0, at most the
   source's own rate);
-- liveliness token `fsg/C/camera/ID` (`camera_liveliness`), declared when frames flow and
+- liveliness token `fsg/C/camera/ID` (`fsg.keys.camera_liveliness`), declared when frames flow and
   withdrawn when the device is lost or the node stops.
 
 The capture thread opens the source, reads frames and re-opens it after a `DeviceLost` / timeout,
@@ -34,11 +34,6 @@ from ..frames import encode_frame
 from .source import CameraError, CameraInputError, DeviceLost, FrameSource
 
 log = logging.getLogger("fsg.camera")
-
-
-def camera_liveliness(cell: str, camera_id: str) -> str:
-    """Liveliness token of a streaming camera node: `fsg/<cell>/camera/<camera_id>`."""
-    return keys.camera_frame(cell, camera_id).rsplit("/", 1)[0]
 
 
 def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
@@ -76,7 +71,7 @@ class CameraNode:
             raise CameraInputError(f"camera id {camera_id!r}: at most 8 ASCII characters (the frame header's field)")
         if publish_hz < 0:
             raise CameraInputError(f"publish_hz must be >= 0, got {publish_hz}")
-        self.token_key = camera_liveliness(cell, camera_id)
+        self.token_key = keys.camera_liveliness(cell, camera_id)
         self.zenoh_conf = zenoh_conf
         self.publish_hz = float(publish_hz)
         self.T_world_camera = None if T_world_camera is None else np.asarray(T_world_camera, np.float64)

@@ -9,8 +9,9 @@ intrinsics = the colour stream's (px), since depth is aligned to it; stamp = rec
 the epoch). The colour stream's distortion coefficients are logged when non-zero (the service
 assumes a pinhole; RealSense colour streams are rectified to near zero).
 
-With the device filters on (`filters=True`) do not also ask the service for its own temporal
-filter on that stream (`POST /grasp?stream=...`): the depth is already filtered once.
+With the device filters on (`filters=True`) each frame says so (`RGBDFrame.depth_filtered`, the
+frame header's flag, camera JSON `depth_filtered`), and the service skips its own spatial and
+temporal filters for it: the depth is filtered once.
 
 Only these pyrealsense2 names are used (a fake of them is in tests/camera/fake_realsense.py,
 checked against the installed bindings): context, pipeline(ctx), config.enable_stream /
@@ -133,7 +134,7 @@ class RealSenseSource:
             raise DeviceLost(str(exc)) from None
         if rgb.shape != (self.height, self.width, 3) or d.shape != (self.height, self.width) or d.dtype != np.uint16:
             raise DeviceLost(f"unexpected frame shapes rgb {rgb.shape} depth {d.shape} {d.dtype}")
-        return RGBDFrame(rgb, d, self.intrinsics, stamp_ns=time.time_ns())
+        return RGBDFrame(rgb, d, self.intrinsics, stamp_ns=time.time_ns(), depth_filtered=self.filters)
 
     def close(self) -> None:
         pipe, self._pipe = self._pipe, None

@@ -9,8 +9,9 @@ Layout of a replay directory DIR:
     DIR/<name>/camera.json     the `POST /grasp` camera JSON (fsg.schemas.CameraInfo): fx, fy, cx, cy (px),
                                depth_scale (m per unit), optional T_world_camera (row-major 4x4,
                                p_world = T p_camera, metres), optional table_plane (a, b, c, d, camera
-                               frame); optional extra field stamp_ns (capture time, ns since the Unix
-                               epoch), which POST /grasp ignores
+                               frame), optional depth_filtered (true: filtered on the device, the
+                               service's filters off); optional extra field stamp_ns (capture
+                               time, ns since the Unix epoch), which POST /grasp ignores
 
 Frames are the sub-directories in name order (zero-padded numbers sort right). They play at the
 rate of their stamps (median interval) when every frame has one and they increase, else at
@@ -45,7 +46,8 @@ def _cv2():
 
 def read_camera_json(path: Path) -> dict:
     """camera.json -> {"intrinsics": (fx, fy, cx, cy), "depth_scale", "T_world_camera" (4x4 | None),
-    "table_plane" (4-tuple | None), "stamp_ns" (int | None)}. CameraInputError names the file and field."""
+    "table_plane" (4-tuple | None), "stamp_ns" (int | None), "depth_filtered" (bool)}. CameraInputError
+    names the file and field."""
     from pydantic import ValidationError
 
     from ..schemas import CameraInfo
@@ -65,7 +67,7 @@ def read_camera_json(path: Path) -> dict:
         T = np.array(info.T_world_camera, dtype=np.float64)
     plane = tuple(float(v) for v in info.table_plane) if info.table_plane is not None else None
     return {"intrinsics": (info.fx, info.fy, info.cx, info.cy), "depth_scale": float(info.depth_scale),
-            "T_world_camera": T, "table_plane": plane, "stamp_ns": stamp}
+            "T_world_camera": T, "table_plane": plane, "stamp_ns": stamp, "depth_filtered": info.depth_filtered}
 
 
 def read_frame_dir(d: Path, camera_id: str = "") -> RGBDFrame:
@@ -95,7 +97,8 @@ def read_frame_dir(d: Path, camera_id: str = "") -> RGBDFrame:
     fx, fy, cx, cy = cam["intrinsics"]
     h, w = depth.shape
     intr = CameraIntrinsics(fx, fy, cx, cy, w, h, cam["depth_scale"])
-    return RGBDFrame(rgb, depth, intr, cam["T_world_camera"], cam["table_plane"], cam["stamp_ns"] or 0, camera_id)
+    return RGBDFrame(rgb, depth, intr, cam["T_world_camera"], cam["table_plane"], cam["stamp_ns"] or 0, camera_id,
+                     cam["depth_filtered"])
 
 
 def list_frames(root) -> list[Path]:
@@ -223,6 +226,8 @@ def write_frame(d, frame: RGBDFrame, stamp_ns: int | None = None) -> Path:
         cam["T_world_camera"] = np.asarray(frame.T_world_camera, float).tolist()
     if frame.table_plane is not None:
         cam["table_plane"] = [float(v) for v in frame.table_plane]
+    if frame.depth_filtered:
+        cam["depth_filtered"] = True
     stamp = stamp_ns if stamp_ns is not None else frame.stamp_ns
     if stamp:
         cam["stamp_ns"] = int(stamp)
