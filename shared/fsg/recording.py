@@ -16,6 +16,9 @@ back with `read_recording` (the tests do).
 | /cell/status          | fsg.StatusEvent           | status events of every job                               |
 | /cell/executor        | fsg.ExecutorState         | executor states                                          |
 
+Metadata records (`Recorder.metadata`: a name and string key / value pairs, e.g. a benchmark
+trial's method, object and outcome) come back in `Recording.metadata`.
+
 `mcap` is imported when a recording opens: the core imports without it.
 """
 
@@ -183,6 +186,12 @@ class Recorder:
         self.write("/cell/executor", st.model_dump(mode="json") if hasattr(st, "model_dump") else dict(st),
                    None, log_ns)
 
+    def metadata(self, name: str, data: dict) -> None:
+        """A metadata record: `data`'s values are written as strings (JSON for non-strings)."""
+        with self._lock:
+            if not self.closed:
+                self._w.add_metadata(name, {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in data.items()})
+
     def close(self) -> None:
         with self._lock:
             if self.closed:
@@ -212,6 +221,7 @@ class Recording:
 
     path: Path
     entries: list[Entry] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)  # name -> its key / value pairs
 
     def topic(self, name: str) -> list[dict]:
         return [e.message for e in self.entries if e.topic == name]
@@ -244,4 +254,6 @@ def read_recording(path: str | Path) -> Recording:
             raise ValueError(f"{path}: an MCAP file of profile {profile!r}, not an fsg recording")
         for _schema, channel, msg in reader.iter_messages(log_time_order=True):
             rec.entries.append(Entry(channel.topic, msg.log_time, msg.publish_time, json.loads(msg.data)))
+        for m in reader.iter_metadata():
+            rec.metadata[m.name] = dict(m.metadata)
     return rec

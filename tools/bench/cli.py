@@ -48,6 +48,9 @@ def _register_grasp(bs) -> None:
                    help="clutter mode: drop N objects per round and clear the table (default 0: isolated objects)")
     g.add_argument("--rounds", type=int, default=10, help="clutter mode: rounds per method")
     g.add_argument("--max-failures", type=int, default=3, help="clutter mode: stop a round after K failures in a row")
+    g.add_argument("--record", default=None, metavar="DIR",
+                   help="write each trial as a recording DIR/<method>/trial<N>-<object>.mcap (frame, answer, plan, "
+                        "status events; fsg.recording) and DIR/index.json; isolated trials, not --clutter")
     g.set_defaults(func=_grasp)
 
 
@@ -130,6 +133,9 @@ def _grasp(args) -> int:
         except ObjectsFileError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
+    if getattr(args, "clutter", 0) and getattr(args, "record", None):
+        print("error: --record records isolated trials, not --clutter rounds", file=sys.stderr)
+        return 2
     if getattr(args, "clutter", 0):
         from . import clutter
 
@@ -138,7 +144,7 @@ def _grasp(args) -> int:
                     sensor=sensor, world=world)
         return 0
     grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models, specs=specs,
-                    height_sigma=sigma, sensor=sensor, world=world)
+                    height_sigma=sigma, sensor=sensor, world=world, record_dir=getattr(args, "record", None))
     return 0
 
 

@@ -15,10 +15,14 @@ sensor is "ideal" (fsg-ideal-sensor); world "random" draws per trial a camera, l
 sensor (`fsg.sim.randomise.draw_world`, sensor "mix" unless given) from the trial's seed, renders
 it, and sends the service the drawn intrinsics with the recorded (slightly wrong) extrinsic and
 table plane, as a calibrated cell would; each record carries its draw.
+
+`record_dir` (`--record DIR`): each trial is also written as a recording (frame, answer, plan,
+status events; fsg_tools.bench.trial_recording), so a failed trial can be replayed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -166,9 +170,10 @@ def grasp_on_object(frame, top: dict, body_id: int) -> bool:
     return bool((m == body_id).any())
 
 
-def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0, draw=None) -> dict:
+def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0, draw=None, recording=None) -> dict:
     """One trial on a `SimCell` (fsg_tools.sim_cell): drop, capture, POST /grasp, plan, execute.
-    draw: the trial's random world (`world_draw`), else the layout's camera."""
+    draw: the trial's random world (`world_draw`), else the layout's camera; recording: a
+    fsg_tools.bench.trial_recording.TrialRecording that gets the frame, the answer and the job."""
     world = cell.world
     with cell.scene():
         world.remove_all()
@@ -179,8 +184,11 @@ def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0
            "world": "fixed" if draw is None else "random"}
     if draw is not None:
         rec["draw"] = draw.to_dict()
+    frame_seq = recording.frame(frame, camera, plane) if recording is not None else None
     t0 = time.perf_counter()
     answer = cell.grasp_client.grasp(frame.rgb, frame.depth, camera, plane, model=method.model, top_k=1)
+    if recording is not None:
+        recording.answer(answer, frame_seq)
     rec["inference_ms"] = answer["timings_ms"]["inference"]
     rec["model_sha256"] = answer["model"]["sha256"]
     rec["service_ms"] = (time.perf_counter() - t0) * 1000
@@ -193,6 +201,8 @@ def run_trial(cell, trial: Trial, spec, method: Method, timeout_s: float = 120.0
     if plan is None:
         return {**rec, "success": False, "reason": "no world pose"}
     final = cell.execute(plan, timeout_s)
+    if recording is not None:
+        recording.job_done(plan.job_id)
     rec["primitive"] = final.get("primitive")
     with cell.scene():
         success = final["state"] == "succeeded" and world.is_in_basket(body)
@@ -278,10 +288,10 @@ def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items:
 def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
         max_trials: int | None = None, cell_factory=None, specs=None, height_sigma: bool = True,
-        sensor: str | None = None, world: str = "fixed") -> dict:
+        sensor: str | None = None, world: str = "fixed", record_dir: str | None = None) -> dict:
     """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials;
     height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
-    harder worlds of the module docstring (`bench_setup`)."""
+    harder worlds of the module docstring (`bench_setup`); record_dir: a recording per trial."""
     from fsg.sim.objects import object_library
     from tqdm import tqdm
 
@@ -294,6 +304,11 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results, failures, records_all, method_sensors = {}, [], {}, {}
+    recorder = None
+    if record_dir:
+        from .trial_recording import TrialRecorder
+
+        recorder = TrialRecorder(record_dir)
     with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used) as cells:
         for key in methods:
             m, cell = cells.get(key)
@@ -301,7 +316,12 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
             recs = []
             bar = tqdm(trials, desc=f"bench grasp {key}", unit="trial")
             for t in bar:
-                r = run_trial(cell, t, specs[t.object_index], m, draw=draws.get(t.index))
+                with recorder.trial(cell, key, t) if recorder else contextlib.nullcontext() as rec_t:
+                    r = run_trial(cell, t, specs[t.object_index], m, draw=draws.get(t.index), recording=rec_t)
+                    if rec_t is not None:
+                        rec_t.outcome(r, key, t.seed)
+                if recorder:
+                    recorder.add(r, key, rec_t.path)
                 recs.append(r)
                 ok = sum(x["success"] for x in recs)
                 bar.set_postfix(success=f"{ok}/{len(recs)}")
@@ -321,6 +341,9 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
             "success_rate": first["success_rate"], "trials": first["trials"], "by_category": first["by_category"],
             "methods": results, "records": records_all}
     write_json(json_path or out / "grasp_bench.json", data)
+    if recorder:
+        failed = sum(1 for e in recorder.index if not e["success"])
+        print(f"recorded {len(recorder.index)} trials ({failed} failed) to {recorder.root} (index.json)", flush=True)
     return data
 
 
