@@ -198,7 +198,12 @@ class ZenohGraspClient:
                     except (ValueError, AttributeError):
                         rid = None
                 return json.loads(r.ok.payload.to_bytes()), rid
-            raise GraspQueryError.from_payload(r.err.payload.to_bytes())
+            body = r.err.payload.to_bytes()
+            if str(r.err.encoding).startswith("application/json"):  # the service's error body
+                raise GraspQueryError.from_payload(body)
+            # Zenoh's own error: the query timed out ("Timeout") with no reply
+            raise GraspNoReply("timeout", f"{key}: no reply within {timeout:g} s "
+                                          f"({body.decode(errors='replace')[:100]})")
         waited = time.monotonic() - t0
         if waited >= timeout * 0.98:
             raise GraspNoReply("timeout", f"{key}: no reply within {timeout:g} s")
