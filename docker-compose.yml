@@ -2,6 +2,7 @@
 #   docker compose up --build                  # router, service (localhost:8000), executor
 #   docker compose --profile demo up --build   # ... and the demo loop against them (3 objects)
 #   curl localhost:8000/readyz ; fsg status --follow --mode client --connect tcp/localhost:7447
+#   docker compose up --build --scale inference=2   # two service replicas (host ports 8000, 8001)
 # Secured (README "Security"): python -m fsg_tools.security init deploy/secrets && cp deploy/secrets/.env .env
 #   docker compose -f docker-compose.yml -f deploy/docker-compose.secure.yml up --build
 # Every command, healthcheck and FSG_* variable here is parsed or run by
@@ -50,12 +51,18 @@ services:
   inference:
     build: .
     image: fsg-cell:latest
+    # Replicas: `docker compose up --scale inference=N` (N <= 10). Each replica takes one host port of
+    # the range (the first: 8000) and, in the project's network, they share the name inference:8000
+    # (Docker's DNS answers every replica). On Zenoh each declares fsg/cell1/grasp (one replica
+    # answers a query) and its own fsg/cell1/inference/<container>-<pid>/grasp (README "Many cells
+    # and replicas").
     ports:
-      - "8000:8000"
+      - "8000-8009:8000"
     environment:
       FSG_CELL: cell1
       FSG_ZENOH_MODE: client
       FSG_ZENOH_CONNECT: tcp/zenoh:7447
+      FSG_GRASP_QUERYABLE: "true"
       FSG_INTRA_OP_THREADS: "2"
       FSG_WORKERS: "1"
       FSG_QUEUE_SIZE: "16"

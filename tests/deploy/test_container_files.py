@@ -112,7 +112,12 @@ def test_compose_wiring():
             assert isinstance(port, str), f"{name}: quote port {port!r} (YAML 1.1 reads 7447:7447 as a number)"
     host_ports = [p.split(":")[-2] for s in services.values() for p in s.get("ports", [])]
     assert len(host_ports) == len(set(host_ports)), host_ports
-    assert "8000:8000" in services["inference"]["ports"]
+    # `--scale inference=N`: a host port range (one port per replica, the first 8000), no fixed name
+    (inf_port,) = services["inference"]["ports"]
+    lo, hi = (int(p) for p in inf_port.split(":")[0].split("-"))
+    assert inf_port.endswith(":8000") and lo == 8000 and hi - lo + 1 >= 2
+    assert "container_name" not in services["inference"]
+    assert "FSG_REPLICA_ID" not in services["inference"]["environment"]  # each replica its own default id
     assert services["demo"]["profiles"] == ["demo"]
     assert all("profiles" not in services[s] for s in ("zenoh", "inference", "executor"))
     assert services["inference"]["depends_on"]["executor"]["condition"] == "service_healthy"
