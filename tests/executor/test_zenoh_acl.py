@@ -144,3 +144,51 @@ def test_security_init_writes_owner_only_files_and_refuses_to_overwrite(tmp_path
     assert Auth(Settings(api_keys=env["FSG_API_KEYS"].strip("'"))).principal(
         {b"x-api-key": plain["viewer"].encode()}).scopes == {"read"}
     assert main(["init", str(tmp_path)]) == 1  # exists: not replaced without --force
+
+
+def _grasp_queryable(session, replica: str):
+    """A queryable on the grasp keys as the service declares them (fsg_inference.zenoh_grasp)."""
+    def reply(key):
+        return lambda q: (q.reply(key, b'{"grasps": []}', encoding="application/json",
+                                  attachment=json.dumps({"replica": replica}).encode()), q.drop())
+    return [session.declare_queryable(k, reply(k), complete=True)
+            for k in (keys.grasp("cell1"), keys.inference_grasp("cell1", replica))]
+
+
+def test_the_cell_software_asks_the_services_grasp_queryable_and_only_the_service_serves_it(acl_cell):
+    from fsg.grasp_query import GraspNoReply, ZenohGraspClient
+
+    asker = ZenohGraspClient(acl_cell["cell"].session, "cell1")
+    ex = acl_cell["client"]("executor")
+    fake = _grasp_queryable(ex, "ex")  # the executor's credentials may not serve grasps: the router drops it
+    try:
+        time.sleep(0.5)
+        with pytest.raises(GraspNoReply):
+            asker.grasp("cam0", timeout=1.5)
+        svc = acl_cell["client"]("inference")
+        ents = _grasp_queryable(svc, "r1")
+        try:
+            answer, rid = None, None
+            for _ in range(50):  # until the declaration has reached the router
+                try:
+                    answer, rid = asker.grasp_reply("cam0", timeout=2.0)
+                    break
+                except GraspNoReply:
+                    time.sleep(0.1)
+            assert rid == "r1" and answer == {"grasps": []}
+            assert asker.grasp_reply("cam0", replica="r1", timeout=5.0)[1] == "r1"  # its own key too
+            # the executor's credentials may not ask for grasps (nor, so, execute through the service)
+            ex2 = acl_cell["client"]("executor")  # a session without a queryable of its own
+            try:
+                with pytest.raises(GraspNoReply):
+                    ZenohGraspClient(ex2, "cell1").grasp("cam0", timeout=1.5)
+            finally:
+                ex2.close()
+        finally:
+            for e in ents:
+                e.undeclare()
+            svc.close()
+    finally:
+        for e in fake:
+            e.undeclare()
+        ex.close()
