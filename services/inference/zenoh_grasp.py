@@ -8,8 +8,8 @@ it opens:
 - liveliness token `fsg/<cell>/inference/<replica_id>`.
 
 A query takes the work of POST /grasp (fsg_inference.routes.grasp): the same admission (model
-served, execute possible; at most `workers + queue_size` requests in hand, HTTP's and these
-together, else the error `overloaded`), the same worker pool and `_work` (the pipeline, then with
+served, execute possible; admitted while HTTP's requests in hand and these number fewer than
+`workers + queue_size`, else the error `overloaded`), the same worker pool and `_work` (the pipeline, then with
 execute the plan published), the same answer JSON and error bodies. The Zenoh callback only reads
 the query and hands it to a handler thread; the handler fetches the camera's frame where asked
 (`camera_timeout_s`), runs the work in the pool, replies and drops the query (which finalises it).
