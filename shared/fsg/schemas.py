@@ -114,11 +114,14 @@ class PixelPose(BaseModel):
 
 class Heights(BaseModel):
     """h* (network) and h_m (depth reading) above the table, metres; measured is null when missing;
-    sigma_m: the network's standard deviation of h* (m), null for a model without one."""
+    sigma_m: the network's standard deviation of h* (m), null for a model without one;
+    fused_m: the best single estimate (fsg.height_fusion: h_m where it agrees with h* within
+    max(10 mm, 1 sigma), else h*), null when h* is."""
 
     predicted_m: float | None
     measured_m: float | None
     sigma_m: float | None = None
+    fused_m: float | None = None
 
 
 class PrimitiveOut(BaseModel):

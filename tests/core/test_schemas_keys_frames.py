@@ -60,8 +60,9 @@ def test_height_sigma_is_optional_and_validated():
             loads(GraspPlan, payload)
     from fsg.schemas import GraspOut, Heights
 
-    assert list(Heights.model_fields) == ["predicted_m", "measured_m", "sigma_m"]
+    assert list(Heights.model_fields) == ["predicted_m", "measured_m", "sigma_m", "fused_m"]  # new fields last
     assert Heights(predicted_m=0.05, measured_m=None).sigma_m is None
+    assert Heights(predicted_m=0.05, measured_m=None).fused_m is None  # older producers still parse
     assert GraspOut.model_json_schema()["$defs"]["Heights"]["properties"]["sigma_m"]
 
 

@@ -30,11 +30,18 @@ def check_answer(body: dict, top_k: int, w: int = 640, h: int = 480, world: bool
         assert -math.pi / 2 - 1e-9 < p["angle_rad"] <= math.pi / 2 + 1e-9
         # pixel coordinates are in the uploaded image: inside the default centred crop
         assert 170 <= p["x"] < 470 and 90 <= p["y"] < 390
-        assert set(g["height"]) == {"predicted_m", "measured_m", "sigma_m"}
+        hd = g["height"]
+        assert set(hd) == {"predicted_m", "measured_m", "sigma_m", "fused_m"}
         if body["model"]["name"] == "fsg":  # its height head predicts its own spread (1 sigma, m)
-            assert g["height"]["sigma_m"] is not None and 0 < g["height"]["sigma_m"] < 1.0
+            assert hd["sigma_m"] is not None and 0 < hd["sigma_m"] < 1.0
         else:
-            assert g["height"]["sigma_m"] is None
+            assert hd["sigma_m"] is None
+        # the fused estimate is the reading where it agrees with h* (fsg.height_fusion), else h*
+        if hd["measured_m"] is not None and abs(hd["measured_m"] - hd["predicted_m"]) <= max(0.01, hd["sigma_m"] or 0):
+            assert min(hd["measured_m"], hd["predicted_m"]) - 1e-9 <= hd["fused_m"] <= \
+                max(hd["measured_m"], hd["predicted_m"]) + 1e-9
+        else:
+            assert hd["fused_m"] == pytest.approx(hd["predicted_m"])
         assert g["primitive"]["id"] in (1, 2) and g["primitive"]["name"] in ("flat_small", "normal")
         assert math.isfinite(g["primitive"]["close_height_m"])
         if world:

@@ -15,6 +15,8 @@ Metrics (per scene, on its crop):
   plane fit of the crop minus the filled depth reading, as the service does (postprocess
   rank_grasps uses h_m as h* then). height_median_ae_mm: the median, robust to the depth
   outliers (specular spikes up to metres behind the surface) that dominate the baselines' mean.
+  height_fused_mae_mm: the same for fsg.height_fusion's estimate (h* and h_m combined where they
+  agree; the baselines' h* is h_m, so theirs equals height_mae_mm).
 - per_class: the same per object category (a scene counts in every category of its objects).
 - inference_ms: median onnxruntime time of one (1, C, 300, 300) forward pass, on the execution
   provider and precision given (fsg.ort_session; `provider`, `precision` in the result: what ran).
@@ -32,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from fsg.geometry import D435_640x480, GeometryError, grasp_match, measured_height
+from fsg.height_fusion import fuse_height
 from fsg.ort_session import card_bf16_parity, make_session
 from fsg.postprocess import decode_outputs, detect_grasps
 from fsg.preprocess import PreprocessError, ensure_plane, normalise_input
@@ -46,6 +49,7 @@ class SceneResult:
     top5: bool
     height_err_m: float
     categories: tuple[str, ...]
+    height_fused_err_m: float = float("nan")  # of fsg.height_fusion's estimate
 
 
 def load_card(model_path: str | Path, card_path: str | Path | None = None) -> dict:
@@ -81,7 +85,7 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
     top1 = bool(truths) and any(grasp_match(grasps[0].grasp, t) for t in truths)
     top5 = bool(truths) and any(grasp_match(g.grasp, t) for g in grasps[:top_k] for t in truths)
     best = grasps[0]
-    err = float("nan")
+    err = fused_err = float("nan")
     cats: tuple[str, ...] = ()
     if truths:
         matched = [i for i, t in enumerate(truths) if grasp_match(best.grasp, t)]
@@ -93,21 +97,25 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
         if sample.categories:
             cats = tuple(sorted({c for cs in sample.categories for c in cs}))
         if sample.heights_m is not None:
-            h = best.h_pred
-            if not math.isfinite(h):
-                h = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y, intrinsics=sample.intrinsics)
-            err = abs(h - float(sample.heights_m[j])) if math.isfinite(h) else float("nan")
-    return SceneResult(sample.scene_id, top1, top5, err, cats)
+            h_gt = float(sample.heights_m[j])
+            h_meas = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y, intrinsics=sample.intrinsics)
+            h = best.h_pred if math.isfinite(best.h_pred) else h_meas
+            err = abs(h - h_gt) if math.isfinite(h) else float("nan")
+            if math.isfinite(h):
+                fused_err = abs(fuse_height(h, best.h_sigma, h_meas).height_m - h_gt)
+    return SceneResult(sample.scene_id, top1, top5, err, cats, fused_err)
 
 
 def summarise(results: list[SceneResult]) -> dict:
     def block(rs):
         errs = [r.height_err_m for r in rs if math.isfinite(r.height_err_m)]
+        fused = [r.height_fused_err_m for r in rs if math.isfinite(r.height_fused_err_m)]
         return {"scenes": len(rs),
                 "grasp_accuracy": float(np.mean([r.top1 for r in rs])) if rs else float("nan"),
                 "grasp_accuracy_top5": float(np.mean([r.top5 for r in rs])) if rs else float("nan"),
                 "height_mae_mm": float(np.mean(errs) * 1000) if errs else None,
-                "height_median_ae_mm": float(np.median(errs) * 1000) if errs else None}
+                "height_median_ae_mm": float(np.median(errs) * 1000) if errs else None,
+                "height_fused_mae_mm": float(np.mean(fused) * 1000) if fused else None}
 
     out = block(results)
     per = defaultdict(list)

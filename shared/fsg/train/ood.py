@@ -80,10 +80,11 @@ def evaluate_suites(model_paths: list[str | Path], suites: list[str] | None = No
 
 
 def format_suites(results: dict) -> str:
-    """Markdown table: one row per model and suite, top-1 % / height MAE mm overall and per class."""
+    """Markdown table: one row per model and suite, top-1 % / height MAE mm overall and per class,
+    and the fused height's MAE (fsg.height_fusion) overall."""
     classes = ("transparent", "specular", "flat", "small", "opaque")
-    lines = ["| model | suite | scenes | top-1 % | height MAE mm | " + " | ".join(classes) + " |",
-             "|---|---|---|---|---|" + "---|" * len(classes)]
+    lines = ["| model | suite | scenes | top-1 % | height MAE mm | fused height MAE mm | " + " | ".join(classes) + " |",
+             "|---|---|---|---|---|---|" + "---|" * len(classes)]
 
     def cell(b):
         if not b:
@@ -98,8 +99,9 @@ def format_suites(results: dict) -> str:
         for suite, m in per.items():
             acc = m.get("grasp_accuracy")
             mae = m.get("height_mae_mm")
+            fused = m.get("height_fused_mae_mm")
             row = [model, suite, str(m.get("scenes", 0)), "-" if acc is None else f"{100 * acc:.1f}",
-                   "-" if mae is None else f"{mae:.1f}"]
+                   "-" if mae is None else f"{mae:.1f}", "-" if fused is None else f"{fused:.1f}"]
             row += [cell(m.get("per_class", {}).get(c)) for c in classes]
             lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
