@@ -105,3 +105,41 @@ def test_stereo_mode_sees_opaque_and_looks_through_glass():
         assert miss + off >= 0.8  # the dots land on the table behind the glass
         left, right = w.last_ir_pair
         assert left.shape == right.shape == fr.depth.shape and left.dtype == np.uint8
+
+
+def test_glass_that_returns_ir_shows_its_rim_in_stereo_depth():
+    """StereoConfig.ir_glass_reflect (the randomised world draws it; the layout has 0): the glass
+    surface returns a Fresnel share of the dots, so much of it reads above the table (a mix of
+    the two disparities: something is there, at no exact depth) instead of the table behind."""
+    from dataclasses import replace
+
+    from fsg.sim.scene import SimWorld
+    from fsg.sim.stereo import StereoConfig
+
+    above = {}
+    with SimWorld(seed=0, sensor="stereo") as w:
+        for reflect in (0.0, 0.25):
+            w.stereo_config = replace(StereoConfig(), ir_glass_reflect=reflect)
+            b, fr = place(w, spec_of("glass"), seed=1)
+            m = fr.seg == b
+            d, table = fr.depth[m], w.table_depth_image()[m]
+            above[reflect] = float(((d > 0) & (table - d > 0.005)).mean())
+    assert above[0.0] < 0.15 and above[0.25] > 0.4, above
+
+
+def test_glass_appearance_is_drawn_per_scene_and_the_layout_lies_inside():
+    from fsg.sim.dataset import scene_rng
+    from fsg.sim.randomise import GLASS_IR_RANGES, GLASS_RANGES, draw_world
+    from fsg.sim.sensor import SensorConfig
+    from fsg.sim.stereo import StereoConfig
+
+    draws = [draw_world(scene_rng(3, i), "mix") for i in range(30)]
+    for d in draws:
+        for k, (lo, hi) in GLASS_RANGES.items():
+            assert lo <= d.sensor_params[k] <= hi
+        assert (set(GLASS_IR_RANGES) <= set(d.sensor_params)) == (d.sensor == "stereo")
+    assert len({d.sensor_params["transparent_alpha"] for d in draws}) == 30
+    for k, (lo, hi) in GLASS_RANGES.items():
+        assert lo <= getattr(SensorConfig(), k) <= hi
+    for k, (lo, hi) in GLASS_IR_RANGES.items():
+        assert lo <= getattr(StereoConfig(), k) <= hi

@@ -13,4 +13,4 @@ World layout (docs/sim.md): z up, table top z = 0, camera at (0, 0, 1.0) looking
 640 x 480 D435 intrinsics, workspace |x|, |y| <= 0.15 m, basket centred at (0, 0.40, 0).
 """
 
-GENERATOR_VERSION = "fsg-sim-6"  # 6: random-world table colours and patterns (fsg.sim.table_patterns); 5: randomised world, heights along the table normal, holdout split; 4: realistic bowl mass; 3: clutter labels ignore objects below 4 mm
+GENERATOR_VERSION = "fsg-sim-6"  # 6: random-world table colours and patterns (fsg.sim.table_patterns), glass appearance (RGB, IR); 5: randomised world, heights along the table normal, holdout split; 4: realistic bowl mass; 3: clutter labels ignore objects below 4 mm

@@ -12,7 +12,9 @@ One `WorldDraw` per scene, drawn from the scene's seeded generator and stored wi
   0.5 deg and 3 mm (a calibration / plane fit is never exact);
 - appearance: table kind (`TABLE_KINDS`: grey, white, black, wood, green mat) and colour jitter
   (40 % of tables any colour instead), a pattern on top (fsg.sim.table_patterns: planks, grid
-  lines, stripes, dots, stains, speckle, decals; plain for 3 in 11),
+  lines, stripes, dots, stains, speckle, decals; plain for 3 in 11), how glass looks
+  (`GLASS_RANGES`: tint, refraction, rim; with the stereo sensor `GLASS_IR_RANGES`: the IR its
+  surface returns and its refraction of the dots),
   light direction, ambient / diffuse / specular share, TinyRenderer shadows, exposure, white
   balance, gamma, RGB noise;
 - sensor: "fuzzy" (the parametric model, `SensorConfig` fields drawn from `SENSOR_RANGES`) or
@@ -52,6 +54,11 @@ TABLE_KINDS = {
     "wood": (0.62, 0.48, 0.34), "green_mat": (0.18, 0.42, 0.30),
 }
 OOD_TABLE_KINDS = {"red_checker": (0.70, 0.16, 0.12)}
+#: glass appearance drawn per scene (SensorConfig's RGB fields; the layout: 0.12, 6, 6, 0.15)
+GLASS_RANGES = {"transparent_alpha": (0.05, 0.35), "transparent_refraction_px": (2.0, 14.0),
+                "transparent_band_px": (3.0, 10.0), "transparent_rim": (0.05, 0.45)}
+#: ... and in the IR of the stereo sensor (StereoConfig; the layout: 0, 0)
+GLASS_IR_RANGES = {"ir_glass_reflect": (0.0, 0.25), "ir_refraction_px": (0.0, 8.0)}
 #: share of random-world tables whose colour is any colour (random_colour), not a kind's jittered one.
 RANDOM_TABLE_COLOUR_P = 0.4
 #: SensorConfig field -> (low, high) drawn uniformly per scene (the defaults lie inside).
@@ -196,11 +203,21 @@ def draw_world(rng: np.random.Generator, sensor: str = "fuzzy", table_kinds: dic
         params = draw_stereo_params(d)
         params.update(noise_sigma=float(rng.uniform(0.005, 0.02)), dot_density=float((0.10, 0.15, 0.20)[int(rng.integers(3))]),
                       ambient=float(rng.uniform(0.15, 0.35)))
+    params.update(draw_glass(rng, kind))
     return replace(d, table=name, table_rgb=tuple(float(v) for v in rgb), table_pattern=pattern, light=light,
                    exposure=float(rng.uniform(0.7, 1.3)),
                    white_balance=tuple(float(v) for v in rng.uniform(0.85, 1.15, 3)),
                    gamma=float(rng.uniform(0.85, 1.15)), rgb_noise=float(rng.uniform(1.0, 6.0)),
                    extrinsic_error=err, sensor=kind, sensor_params=params)
+
+
+def draw_glass(rng: np.random.Generator, sensor: str) -> dict:
+    """How glass looks in this scene (`GLASS_RANGES`): its RGB tint, refraction and rim
+    (SensorConfig fields, both sensors) and, for the stereo sensor, its IR reflection and
+    refraction (StereoConfig fields). The layout's values lie inside the ranges."""
+    out = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in GLASS_RANGES.items()}
+    ir = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in GLASS_IR_RANGES.items()}
+    return out | (ir if sensor == "stereo" else {})
 
 
 def fixed_draw(rng: np.random.Generator, sensor: str = "fuzzy", height_m: float = 1.0, tilt_deg: float = 0.0,

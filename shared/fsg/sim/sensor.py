@@ -77,6 +77,8 @@ class SensorConfig:
     rgb_noise_sigma: float = 2.0  # pixel noise (8-bit levels)
     transparent_alpha: float = 0.12  # how much of the object's own colour shows
     transparent_refraction_px: float = 6.0  # background displacement at the silhouette
+    transparent_band_px: float = 6.0  # width of the refracting / bright rim inside the silhouette
+    transparent_rim: float = 0.15  # brightness of that rim (Fresnel reflection of the room)
     enabled: bool = True
 
     @classmethod
@@ -373,7 +375,7 @@ def composite_rgb(rgb: np.ndarray, depth_ideal: np.ndarray, seg: np.ndarray, mat
         crop = img[y0:y1, x0:x1]
         if opt == "transparent":
             dist = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3)
-            band = np.clip(1.0 - dist / 6.0, 0, 1)
+            band = np.clip(1.0 - dist / cfg.transparent_band_px, 0, 1)
             # refraction: sample the background displaced along the normal near the silhouette
             disp = cfg.transparent_refraction_px * band
             mapx = (uu + n[..., 0] * disp * 3 - 0 * x0).astype(np.float32)
@@ -381,7 +383,7 @@ def composite_rgb(rgb: np.ndarray, depth_ideal: np.ndarray, seg: np.ndarray, mat
             refr = cv2.remap(bg, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
             a = cfg.transparent_alpha
             col = refr * (1 - a + a * tint[None, None, :]) * (0.97 - 0.25 * band[..., None] ** 2)
-            col = col + 0.15 * band[..., None] ** 3  # bright rim (Fresnel)
+            col = col + cfg.transparent_rim * band[..., None] ** 3  # bright rim (Fresnel)
             col = col + 0.9 * (spec ** 80)[..., None]
             crop[m] = col[m]
         else:

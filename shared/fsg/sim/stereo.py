@@ -7,7 +7,9 @@ images, so its failures follow from the physics of the setup instead of from pro
   left image the dots sit at fixed pixels; the right imager (baseline `baseline_m` along the
   optical x axis) is rendered separately and sees each dot where the surface it lands on is;
 - diffuse surfaces reflect the dots (albedo from the rendered colour), transparent ones let them
-  through to the surface behind (the table: the matcher finds the background), specular ones
+  through to the surface behind (the table: the matcher finds the background; the randomised
+  world also draws a Fresnel share returned by the glass and a refraction shift at its rim,
+  `ir_glass_reflect`, `ir_refraction_px`, 0 by default), specular ones
   reflect them away except where the surface faces the camera (saturated, textureless patches);
 - OpenCV semi-global block matching (`cv2.StereoSGBM`) with a uniqueness check and speckle
   filtering gives the disparity d; depth = f * b / d, quantised to 1 mm, 0 where no match.
@@ -52,6 +54,9 @@ class StereoConfig:
     refine_iterations: int = 3  # Lucas-Kanade sub-pixel refinement (removes SGBM pixel locking)
     refine_window: int = 9
     pattern_seed: int = 435  # the projector's pattern is a property of the device: fixed
+    # glass in the IR (0: the dots pass straight through to the table, the layout's default)
+    ir_glass_reflect: float = 0.0  # share of the dots the glass surface returns head-on (Schlick to 1 grazing)
+    ir_refraction_px: float = 0.0  # displacement of the dots seen through glass at its silhouette
 
 
 SUPERSAMPLE = 4
@@ -122,7 +127,21 @@ def ir_pair(rgb: np.ndarray, depth_left: np.ndarray, seg_left: np.ndarray, depth
     xl = (uu - k.cx) * zr / k.fx + cfg.baseline_m  # right camera x -> left camera x
     u_l = (k.fx * xl / zr + k.cx).astype(np.float32)
     v_l = vv
+    glass = (cfg.ir_glass_reflect > 0 or cfg.ir_refraction_px > 0) and transp_r.any()
+    if glass:
+        n_r = surface_normals(depth_right.astype(np.float32), k)
+        if cfg.ir_refraction_px > 0:  # the table seen through the glass is displaced near its rim
+            dist = cv2.distanceTransform(transp_r.astype(np.uint8), cv2.DIST_L2, 3)
+            shift = np.where(transp_r, cfg.ir_refraction_px * np.clip(1.0 - dist / 8.0, 0, 1), 0).astype(np.float32)
+            u_l = (u_l + n_r[..., 0] * shift).astype(np.float32)
+            v_l = (v_l + n_r[..., 1] * shift).astype(np.float32)
     pat_r = _sample_pattern(pat, u_l, v_l)
+    if glass and cfg.ir_glass_reflect > 0:  # the glass surface itself returns some dots (Fresnel)
+        zs = np.where(depth_right > 0, depth_right, zr).astype(np.float32)
+        u_s = (k.fx * ((uu - k.cx) * zs / k.fx + cfg.baseline_m) / zs + k.cx).astype(np.float32)
+        r0 = cfg.ir_glass_reflect
+        r = r0 + (1.0 - r0) * (1.0 - np.clip(np.abs(n_r[..., 2]), 0, 1)) ** 5
+        pat_r = np.where(transp_r, (1 - r) * pat_r + r * _sample_pattern(pat, u_s, vv), pat_r).astype(np.float32)
     lum_r = cv2.remap(lum, u_l, v_l, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     gr, satr = gains(depth_right, seg_right)
     right = cfg.ambient * lum_r + cfg.dot_intensity * pat_r * gr * np.clip(0.4 + lum_r, 0, 1.2)
