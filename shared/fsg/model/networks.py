@@ -50,12 +50,12 @@ class ModelSpec:
 HEADS4 = ("quality", "cos2", "sin2", "width")
 SPECS: dict[str, ModelSpec] = {
     "fsg": ModelSpec("fsg", 4, ("depth", "r", "g", "b"), (16, 32, 64, 16), HEADS4 + ("height", "height_logvar"),
-                     True, "FSG: GG-CNN2 structure, filters 16/32/64/16, DO-Conv, 5 heads (paper Sec. III-E) "
+                     True, "FSG: GG-CNN2 structure, filters 16/32/64/16, 5 heads (paper Sec. III-E) "
                            "+ the height's log-variance"),
     "ggcnn2-rgbd": ModelSpec("ggcnn2-rgbd", 4, ("depth", "r", "g", "b"), (16, 16, 32, 16), HEADS4, False,
-                             "GG-CNN2 (16/16/32/16) on RGB-D, plain convolutions"),
+                             "GG-CNN2 (16/16/32/16) on RGB-D"),
     "ggcnn2-depth": ModelSpec("ggcnn2-depth", 1, ("depth",), (16, 16, 32, 16), HEADS4, False,
-                              "GG-CNN2 (16/16/32/16) on depth only, plain convolutions (original GG-CNN2)"),
+                              "GG-CNN2 (16/16/32/16) on depth only (original GG-CNN2)"),
 }
 MODEL_NAMES = tuple(SPECS)
 
@@ -162,7 +162,8 @@ def architecture_summary(name: str, doconv: bool | None = None) -> dict:
     f0, f1, f2, f3 = spec.filters
     return {
         "family": "GG-CNN2",
-        "description": spec.description,
+        "description": spec.description + (", DO-Conv in training (folded for inference)" if spec.doconv
+                                           else ", plain convolutions"),
         "filters": list(spec.filters),
         "layers": [
             f"conv11x11 {spec.in_channels}->{f0}", f"conv5x5 {f0}->{f0}", "maxpool2",
