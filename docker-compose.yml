@@ -2,7 +2,7 @@
 #   docker compose up --build                  # router, service (localhost:8000), executor
 #   docker compose --profile demo up --build   # ... and the demo loop against them (3 objects)
 #   curl localhost:8000/readyz ; fsg status --follow --mode client --connect tcp/localhost:7447
-# Secured (README "Security"): python -m fsg_tools.security init deploy/secrets && cp deploy/secrets/.env .env
+# Secured (README "Security"): fsg security init deploy/secrets && cp deploy/secrets/.env .env
 #   docker compose -f docker-compose.yml -f deploy/docker-compose.secure.yml up --build
 # Every command, healthcheck and FSG_* variable here is parsed or run by
 # tests/deploy/test_container_files.py and tests/deploy/test_compose_stack.py.
@@ -59,7 +59,7 @@ services:
       FSG_INTRA_OP_THREADS: "2"
       FSG_WORKERS: "1"
       FSG_QUEUE_SIZE: "16"
-      # API keys, hashed, from .env (python -m fsg_tools.security init writes one; README "Security");
+      # API keys, hashed, from .env (fsg security init writes one; README "Security");
       # unset: every route is open, as for a cell on an isolated network.
       FSG_API_KEYS: ${FSG_API_KEYS:-}
     # Models: baked into the image at /app/models (FSG_MODELS_DIR); to serve others, mount them over it:

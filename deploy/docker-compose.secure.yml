@@ -1,6 +1,6 @@
 # The cell with Zenoh user/password authentication and access control (deploy/zenoh/router.json5)
 # and the service's API keys from a secret file, over docker-compose.yml (README "Security"):
-#   python -m fsg_tools.security init deploy/secrets && cp deploy/secrets/.env .env
+#   fsg security init deploy/secrets && cp deploy/secrets/.env .env
 #   sudo chown 10001 deploy/secrets/zenoh_*.json5 deploy/secrets/api_keys.json   # the image's user fsg
 #   docker compose -f docker-compose.yml -f deploy/docker-compose.secure.yml up --build
 # (paths are relative to docker-compose.yml, the first file). Checked by tests/deploy/test_container_files.py.

@@ -1,6 +1,7 @@
 """A cell's credentials and configs for the secured deployment (README "Security"):
 
-    python -m fsg_tools.security init deploy/secrets [--cell cell1] [--force]
+    fsg security init deploy/secrets [--cell cell1] [--force]
+    (python -m fsg_tools.security init ... is the same command)
 
 writes into DIR (files readable by their owner only; nothing here is committed, deploy/secrets/ is
 ignored by git):
@@ -26,7 +27,6 @@ import sys
 from pathlib import Path
 
 from fsg import keys
-from fsg_inference.auth import new_entry
 
 ROOT = Path(__file__).resolve().parents[1]
 ROUTER_TEMPLATE = ROOT / "deploy" / "zenoh" / "router.json5"
@@ -42,7 +42,11 @@ def _write(path: Path, text: str) -> None:
 
 def init(out: Path, cell: str = keys.DEFAULT_CELL, force: bool = False) -> dict[str, Path]:
     """Write the files (see the module docstring); FileExistsError if DIR holds them and not `force`."""
+    from fsg_inference.auth import new_entry
+
     keys.segment(cell, "cell")
+    if not ROUTER_TEMPLATE.is_file():
+        raise FileNotFoundError(f"{ROUTER_TEMPLATE}: the router template is missing (run from a checkout)")
     out.mkdir(parents=True, exist_ok=True)
     if (out / "zenoh_credentials").exists() and not force:
         raise FileExistsError(f"{out}: credentials exist already (--force replaces them)")
@@ -70,22 +74,40 @@ def init(out: Path, cell: str = keys.DEFAULT_CELL, force: bool = False) -> dict[
     return written
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fsg_tools.security", description=__doc__.split("\n\n")[0])
-    sub = ap.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("init", help="write a cell's Zenoh credentials, router config and API keys into DIR")
-    p.add_argument("dir", type=Path)
-    p.add_argument("--cell", default=keys.DEFAULT_CELL)
-    p.add_argument("--force", action="store_true", help="replace existing credentials")
-    args = ap.parse_args(argv)
+def register(sub) -> None:
+    """`fsg security init DIR` (fsg.cli)."""
+    p = sub.add_parser("security", help="a cell's credentials: Zenoh users, router ACL config, API keys")
+    ss = p.add_subparsers(dest="security_command", metavar="ACTION")
+    q = ss.add_parser("init", help="write a cell's Zenoh credentials, router config and API keys into DIR")
+    q.add_argument("dir", type=Path)
+    q.add_argument("--cell", default=keys.DEFAULT_CELL)
+    q.add_argument("--force", action="store_true", help="replace existing credentials")
+    q.set_defaults(func=run_init)
+    p.set_defaults(func=lambda args: p.print_help() or 2)
+
+
+def run_init(args) -> int:
+    try:
+        keys.segment(args.cell, "--cell")
+    except ValueError as exc:
+        print(f"fsg security init: {exc}", file=sys.stderr)
+        return 2
     try:
         written = init(args.dir, args.cell, args.force)
-    except (FileExistsError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (FileExistsError, FileNotFoundError, ValueError) as exc:
+        print(f"fsg security init: {exc}", file=sys.stderr)
         return 1
     for name, path in written.items():
         print(f"{name}: {path}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fsg_tools.security", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    register(sub)
+    args = ap.parse_args(["security", *(sys.argv[1:] if argv is None else argv)])
+    return int(args.func(args) or 0)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "fsg_tools.bench.cli",  # fsg bench ...
     "fsg_tools.demo",  # fsg demo / fsg cell (make run)
     "fsg_tools.record",  # fsg record (MCAP recordings of a cell)
+    "fsg_tools.security",  # fsg security init (a cell's credentials)
 ]
 
 
