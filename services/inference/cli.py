@@ -31,6 +31,7 @@ def _serve(args) -> int:
     from pydantic import ValidationError
 
     from .app import create_app
+    from .serving import uvicorn_options
     from .settings import Settings, settings_error
 
     over = {}
@@ -47,5 +48,6 @@ def _serve(args) -> int:
         settings = Settings(**over)
     except ValidationError as exc:
         raise SystemExit(f"fsg serve: {settings_error(exc)}") from None
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False)
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False,
+                **uvicorn_options(settings))  # connection timeouts and limits, TLS
     return 0

@@ -14,16 +14,21 @@ from fsg.net import free_port, wait_http
 
 
 class ServerThread:
-    """uvicorn serving `app` on http://host:port (port: a free one if None) in a daemon thread."""
+    """uvicorn serving `app` on http://host:port (port: a free one if None) in a daemon thread, with
+    the connection limits of the app's settings (fsg_inference.serving) as `fsg serve` has them."""
 
     def __init__(self, app, host: str = "127.0.0.1", port: int | None = None):
         import uvicorn
 
+        from .serving import uvicorn_options
+
         self.app = app
         self.port = port or free_port(host)
-        self.url = f"http://{host}:{self.port}"
+        settings = getattr(getattr(app.state, "fsg", None), "settings", None)
+        opts = uvicorn_options(settings) if settings else {}
+        self.url = f"{'https' if 'ssl_certfile' in opts else 'http'}://{host}:{self.port}"
         config = uvicorn.Config(app, host=host, port=self.port, log_level="warning", lifespan="on",
-                                timeout_graceful_shutdown=5)
+                                timeout_graceful_shutdown=5, **opts)
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, name=f"uvicorn-{self.port}", daemon=True)
 
@@ -37,7 +42,9 @@ class ServerThread:
                 raise RuntimeError("uvicorn did not start")
             time.sleep(0.02)
         if wait_ready:
-            wait_http(self.url + "/readyz", max(1.0, timeout - (time.monotonic() - t0)), interval=0.05)
+            # our own loopback server: its readiness, not its certificate, is waited for here
+            wait_http(self.url + "/readyz", max(1.0, timeout - (time.monotonic() - t0)), interval=0.05,
+                      verify=not self.url.startswith("https:"))
         return self
 
     def stop(self, timeout: float = 20.0) -> None:

@@ -63,6 +63,15 @@ class Settings(BaseSettings):
     # a request's whole body must arrive within this many seconds (else 408); only then does it take
     # a queue slot, so a slow upload never holds one
     body_timeout_s: float = Field(default=30.0, gt=0)
+    # HTTP connections (fsg_inference.serving): an idle keep-alive connection is closed after
+    # keep_alive_s; a request's head must arrive whole within header_timeout_s (else 408) and
+    # max_header_bytes (else 431)
+    keep_alive_s: float = Field(default=5.0, gt=0)
+    header_timeout_s: float = Field(default=10.0, gt=0)
+    max_header_bytes: int = Field(default=16 * 1024, ge=1024)
+    # HTTPS: a PEM certificate (chain) and its key (`fsg security init` writes tls/service.pem, .key)
+    tls_certfile: Path | None = None
+    tls_keyfile: Path | None = None
 
     # API keys (fsg_inference.auth): when any is set, every route but /healthz, /readyz needs header
     # X-API-Key with the route's scope: read (grasp, models, docs), execute (execute=true), metrics.
@@ -101,6 +110,16 @@ class Settings(BaseSettings):
         from .auth import load_keys
 
         load_keys(self)  # ValueError naming FSG_API_KEYS[...] / FSG_API_KEYS_FILE
+        return self
+
+    @model_validator(mode="after")
+    def _tls(self):
+        if (self.tls_certfile is None) != (self.tls_keyfile is None):
+            raise ValueError("FSG_TLS_CERTFILE, FSG_TLS_KEYFILE: give both or neither")
+        for name in ("tls_certfile", "tls_keyfile"):
+            f = getattr(self, name)
+            if f is not None and not f.is_file():
+                raise ValueError(f"FSG_{name.upper()}: {f} is not a file")
         return self
 
     @model_validator(mode="after")

@@ -13,9 +13,9 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def wait_http(url: str, timeout: float = 120.0, interval: float = 0.1, proc=None) -> None:
+def wait_http(url: str, timeout: float = 120.0, interval: float = 0.1, proc=None, verify=True) -> None:
     """Poll GET `url` until it answers 200. RuntimeError after `timeout` s, or as soon as `proc`
-    (a subprocess.Popen serving it, optional) has exited."""
+    (a subprocess.Popen serving it, optional) has exited. `verify`: httpx's (a CA file for HTTPS)."""
     import httpx
 
     deadline = time.monotonic() + timeout
@@ -23,7 +23,7 @@ def wait_http(url: str, timeout: float = 120.0, interval: float = 0.1, proc=None
         if proc is not None and proc.poll() is not None:
             raise RuntimeError(f"{url}: the serving process exited with {proc.returncode}")
         try:
-            if httpx.get(url, timeout=2.0).status_code == 200:
+            if httpx.get(url, timeout=2.0, verify=verify).status_code == 200:
                 return
         except httpx.HTTPError:
             pass

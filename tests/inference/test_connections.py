@@ -1,0 +1,145 @@
+"""Connection limits of the service's uvicorn (fsg_inference.serving, issue 16): a client that
+trickles its request head is answered 408 and cut off once FSG_HEADER_TIMEOUT_S has passed, one
+whose head outgrows FSG_MAX_HEADER_BYTES gets 431, an idle keep-alive connection is closed after
+FSG_KEEP_ALIVE_S, and none of them keeps other clients from being served. Real uvicorn on
+loopback, raw sockets for the hostile clients."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import httpx
+import pytest
+from conftest import files_for
+from fsg_inference.settings import Settings, settings_error
+from pydantic import ValidationError
+
+HEAD = b"POST /grasp HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+
+
+@pytest.fixture(scope="module")
+def srv(make_server):
+    s = make_server(models=["fsg"], header_timeout_s=1.5, keep_alive_s=1.0, max_header_bytes=4096)
+    yield s
+    s.stop()
+
+
+def connect(srv) -> socket.socket:
+    host, port = srv.url.removeprefix("http://").split(":")
+    return socket.create_connection((host, int(port)), timeout=10)
+
+
+def read_until_closed(s: socket.socket, limit_s: float = 20.0) -> bytes:
+    """Everything the server sends until it closes the connection (TimeoutError past limit_s)."""
+    s.settimeout(limit_s)
+    out = b""
+    while chunk := s.recv(65536):
+        out += chunk
+    return out
+
+
+class Trickler(threading.Thread):
+    """Sends the first line of a request head, then one header byte every 0.1 s, never the end."""
+
+    def __init__(self, srv):
+        super().__init__(daemon=True)
+        self.sock = connect(srv)
+        self.sock.sendall(HEAD[:20])
+        self.stop = threading.Event()
+        self.cut_off = threading.Event()
+
+    def run(self):
+        while not self.stop.wait(0.1):
+            try:
+                self.sock.sendall(b"X")
+            except OSError:  # the server closed the connection
+                self.cut_off.set()
+                return
+
+
+def test_a_trickled_head_gets_408_and_is_cut_off_while_others_are_served(srv, scene):
+    files = files_for(scene["rgb_png"], scene["depth_png"], scene["camera"])
+    slow = [Trickler(srv) for _ in range(8)]
+    for t in slow:
+        t.start()
+    try:
+        with httpx.Client(base_url=srv.url, timeout=30) as c:  # served while eight heads dawdle
+            assert c.get("/healthz").status_code == 200
+            r = c.post("/grasp", files=files)
+            assert r.status_code == 200, r.text
+            assert c.get("/readyz").status_code == 200
+        for t in slow:
+            got = read_until_closed(t.sock)
+            assert got.startswith(b"HTTP/1.1 408 Request Timeout"), got
+            assert b"connection: close" in got.lower()
+            assert t.cut_off.wait(10)  # and the sender's writes fail: closed, not just answered
+    finally:
+        for t in slow:
+            t.stop.set()
+            t.sock.close()
+
+
+def test_a_connection_that_sends_nothing_is_closed(srv):
+    s = connect(srv)
+    try:
+        assert read_until_closed(s) == b""  # closed silently: no request was begun
+    finally:
+        s.close()
+
+
+def test_a_head_past_the_size_bound_gets_431(srv):
+    s = connect(srv)
+    try:
+        s.sendall(HEAD + b"X-Padding: " + b"a" * 5000)  # never ends its head; 5 kB > 4096
+        got = read_until_closed(s)
+        assert got.startswith(b"HTTP/1.1 431 Request Header Fields Too Large"), got
+    finally:
+        s.close()
+
+
+def test_a_large_head_within_the_bound_is_served(srv):
+    r = httpx.get(srv.url + "/healthz", headers={"X-Padding": "a" * 3000}, timeout=10)
+    assert r.status_code == 200
+
+
+def test_keep_alive_serves_several_requests_then_closes_when_idle(srv):
+    s = connect(srv)
+    try:
+        for _ in range(3):  # one connection, three requests (the head timer re-arms after each)
+            s.sendall(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+            s.settimeout(10)
+            got = s.recv(65536)
+            assert got.startswith(b"HTTP/1.1 200"), got
+            time.sleep(0.5)  # idle, but less than the keep-alive timeout
+        assert read_until_closed(s) == b""  # then idle past FSG_KEEP_ALIVE_S: closed
+    finally:
+        s.close()
+
+
+def test_a_request_that_takes_longer_than_the_head_timeout_is_not_cut(srv, scene):
+    # the head timeout bounds the head only: a slow upload of the body is FSG_BODY_TIMEOUT_S's (30 s)
+    files = files_for(scene["rgb_png"], scene["depth_png"], scene["camera"])
+    req = httpx.Request("POST", "http://x/grasp", files=files)
+    ctype = req.headers["content-type"]
+    body = req.read()
+    s = connect(srv)
+    try:
+        s.sendall(f"POST /grasp HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: {ctype}\r\n"
+                  f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n".encode())
+        half = len(body) // 2
+        s.sendall(body[:half])
+        time.sleep(2.5)  # past the 1.5 s head timeout, within the body timeout
+        s.sendall(body[half:])
+        got = read_until_closed(s)
+        assert got.startswith(b"HTTP/1.1 200"), got[:300]
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("field,value", [("header_timeout_s", 0), ("keep_alive_s", -1), ("max_header_bytes", 10)])
+def test_bad_connection_settings_name_the_variable(field, value):
+    with pytest.raises(ValidationError) as e:
+        Settings(**{field: value})
+    assert settings_error(e.value).startswith(f"FSG_{field.upper()}: "), settings_error(e.value)
