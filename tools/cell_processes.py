@@ -198,6 +198,7 @@ class EventLog:
                 "conflicts": sorted(k for k, v in by_seq.items() if len(v) > 1),
                 "after_final": 0 if last_final is None else sum(1 for k in by_seq if k > last_final),
                 "final_state": None if last_final is None else next(iter(by_seq[last_final])),
+                "final_reason": next((e.reason for e in evs if e.final and e.seq == last_final), None),
                 "events": len(evs)}
 
     def close(self) -> None:

@@ -1,4 +1,4 @@
-"""`fsg bench grasp | height | model | serve | all` (every one takes --json PATH and --seed)."""
+"""`fsg bench grasp | height | model | serve | soak | all` (every one takes --json PATH and --seed)."""
 
 from __future__ import annotations
 
@@ -93,6 +93,22 @@ def register(sub) -> None:
     add_runtime_args(s, "auto", "auto")
     s.set_defaults(func=_serve)
 
+    from .soak_bench import FULL as SOAK
+
+    k = bs.add_parser("soak", help="8 clients on POST /grasp for 60 s (errors, p99/p50, RSS growth), then 100 plans "
+                                   "with duplicates, executor SIGKILLs and router restarts (each job ends once)")
+    _common(k, "bench-results/soak_bench.json")
+    k.add_argument("--model", default="fsg")
+    k.add_argument("--duration", type=float, default=SOAK["duration_s"], help="HTTP soak seconds (0: skip it)")
+    k.add_argument("--clients", type=int, default=SOAK["clients"], help="concurrent HTTP clients")
+    k.add_argument("--plans", type=int, default=SOAK["plans"], help="plans of the fault soak (0: skip it)")
+    k.add_argument("--executor-kills", type=int, default=SOAK["executor_kills"],
+                   help="executor SIGKILLs while a job moves")
+    k.add_argument("--router-restarts", type=int, default=SOAK["router_restarts"],
+                   help="router SIGKILLs (and restarts) while a job moves")
+    k.add_argument("--reduced", action="store_true", help="the make bench version (15 s, 12 plans, one of each fault)")
+    k.set_defaults(func=_soak)
+
     a = bs.add_parser("all", help="every benchmark (use --reduced for the minutes-long version of make bench)")
     _common(a, "bench-results/<name>.json")
     a.add_argument("--reduced", action="store_true")
@@ -174,6 +190,22 @@ def _serve(args) -> int:
                                 precision=args.precision) or 0)
 
 
+def _soak(args) -> int:
+    from . import soak_bench
+
+    cfg = dict(soak_bench.REDUCED) if getattr(args, "reduced", False) else {
+        "duration_s": args.duration, "clients": args.clients, "plans": args.plans,
+        "executor_kills": args.executor_kills, "router_restarts": args.router_restarts}
+    bad = [f"--{k.replace('_', '-').removesuffix('-s')}: must be >= 0" for k, v in cfg.items() if v < 0]
+    if cfg["clients"] < 1:
+        bad.append("--clients: must be >= 1")
+    if bad:
+        print(f"error: {'; '.join(dict.fromkeys(bad))}", file=sys.stderr)
+        return 2
+    return soak_bench.main(models_dir=args.models, model=args.model, seed=args.seed, out=args.out,
+                           json_path=args.json or str(Path(args.out) / "soak_bench.json"), **cfg)
+
+
 def _ood(out: Path, models_dir: str, scenes: int) -> None:
     """The out-of-distribution suite (fsg.train.ood) for every model: ood_bench.json and .md."""
     from fsg.train.ood import evaluate_suites, format_suites, write_json
@@ -188,6 +220,8 @@ def _ood(out: Path, models_dir: str, scenes: int) -> None:
 
 
 def _all(args) -> int:
+    from .soak_bench import FULL as SOAK_FULL
+
     cfg = REDUCED if args.reduced else FULL
     out = Path(args.out)
     ns = argparse.Namespace
@@ -199,6 +233,10 @@ def _all(args) -> int:
               models=args.models, out=args.out, model="fsg", threads=0, workers=1, concurrency=[1, 2, 4, 8],
               provider="auto", precision="auto"))
     _ood(out, args.models, scenes=10 if args.reduced else 100)
+    _soak(ns(reduced=args.reduced, models=args.models, model="fsg", seed=args.seed, out=args.out,
+             json=str(out / "soak_bench.json"), duration=SOAK_FULL["duration_s"], clients=SOAK_FULL["clients"],
+             plans=SOAK_FULL["plans"], executor_kills=SOAK_FULL["executor_kills"],
+             router_restarts=SOAK_FULL["router_restarts"]))
     objects = None
     if args.reduced:
         from fsg.sim.objects import object_library
