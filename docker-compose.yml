@@ -1,19 +1,27 @@
 # A simulated cell: a Zenoh router, the inference service and the executor (PyBullet UR5 + soft hand).
+# Secured by default (README "Security"): Zenoh user/password authentication and access control
+# (deploy/zenoh/router.json5), the service's API keys; the credentials come from files that
+# `fsg security init` writes into deploy/secrets/ (ignored by git), mounted as secrets:
+#   fsg security init deploy/secrets && cp deploy/secrets/.env .env   # .env: the demo's API key
+#   sudo chown 10001 deploy/secrets/zenoh_*.json5 deploy/secrets/api_keys.json   # the image's user fsg
 #   docker compose up --build                  # router, service (localhost:8000), executor
 #   docker compose --profile demo up --build   # ... and the demo loop against them (3 objects)
-#   curl localhost:8000/readyz ; fsg status --follow --mode client --connect tcp/localhost:7447
-# Secured (README "Security"): fsg security init deploy/secrets && cp deploy/secrets/.env .env
-#   docker compose -f docker-compose.yml -f deploy/docker-compose.secure.yml up --build
-# Every command, healthcheck and FSG_* variable here is parsed or run by
+#   curl localhost:8000/readyz
+#   FSG_ZENOH_CONFIG=deploy/secrets/zenoh_cell.json5 fsg status --follow --mode client --connect tcp/localhost:7447
+# Without credentials (a development machine; Zenoh and the HTTP API open to whoever reaches them):
+#   docker compose -f docker-compose.yml -f deploy/docker-compose.dev.yml up --build
+# Every command, healthcheck, secret and FSG_* variable here is parsed or run by
 # tests/deploy/test_container_files.py and tests/deploy/test_compose_stack.py.
 services:
   zenoh:
     # Keep the router's release in step with the eclipse-zenoh Python package (pyproject.toml).
     image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}
     init: true
-    # No REST plugin: its HTTP PUT would be a way around everything else to move the arm.
-    # deploy/docker-compose.secure.yml adds user/password authentication and access control.
-    command: ["--listen", "tcp/0.0.0.0:7447", "--rest-http-port", "none", "--no-multicast-scouting"]
+    # The router config (listen tcp/0.0.0.0:7447, no multicast scouting, user/password authentication,
+    # access control) and the credentials dictionary it names. No REST plugin: its HTTP PUT would be
+    # a way around everything else to move the arm.
+    command: ["-c", "/run/secrets/zenoh_router", "--rest-http-port", "none"]
+    secrets: [zenoh_router, zenoh_credentials]
     ports:
       - "7447:7447"
     restart: unless-stopped
@@ -29,6 +37,9 @@ services:
       FSG_EXECUTOR_ZENOH__MODE: client
       FSG_EXECUTOR_ZENOH__CONNECT: '["tcp/zenoh:7447"]'
       FSG_EXECUTOR_JOURNAL_PATH: /var/lib/fsg/journal.sqlite
+      FSG_EXECUTOR_ZENOH__CONFIG: /run/secrets/zenoh_executor  # its Zenoh user and password
+      FSG_ZENOH_CONFIG: /run/secrets/zenoh_executor  # the same, for its healthcheck `fsg executor state`
+    secrets: [zenoh_executor]
     volumes:
       - executor-journal:/var/lib/fsg
     # Healthy = an executor of the cell answers its state query through the router
@@ -59,9 +70,11 @@ services:
       FSG_INTRA_OP_THREADS: "2"
       FSG_WORKERS: "1"
       FSG_QUEUE_SIZE: "16"
-      # API keys, hashed, from .env (fsg security init writes one; README "Security");
-      # unset: every route is open, as for a cell on an isolated network.
-      FSG_API_KEYS: ${FSG_API_KEYS:-}
+      FSG_ZENOH_CONFIG: /run/secrets/zenoh_inference  # its Zenoh user and password
+      # API keys, hashed (operator: read + execute, viewer: read, prometheus: metrics); every route but
+      # /healthz, /readyz needs one
+      FSG_API_KEYS_FILE: /run/secrets/fsg_api_keys
+    secrets: [zenoh_inference, fsg_api_keys]
     # Models: baked into the image at /app/models (FSG_MODELS_DIR); to serve others, mount them over it:
     # volumes: ["./models:/app/models:ro"]
     healthcheck:
@@ -87,6 +100,8 @@ services:
               "--cell", "cell1", "--objects", "3", "--exit"]
     environment:
       FSG_CLIENT_API_KEY: ${FSG_DEMO_API_KEY:-}  # the key its GraspClient sends (.env), with the execute scope
+      FSG_ZENOH_CONFIG: /run/secrets/zenoh_cell  # the demo is cell software (captures, resets, follows)
+    secrets: [zenoh_cell]
     healthcheck:
       disable: true
     depends_on:
@@ -98,3 +113,19 @@ services:
 
 volumes:
   executor-journal:
+
+# Written by `fsg security init deploy/secrets`; deploy/docker-compose.dev.yml swaps in deploy/dev/
+# (no credentials) instead.
+secrets:
+  zenoh_router:
+    file: ./deploy/secrets/router.json5
+  zenoh_credentials:
+    file: ./deploy/secrets/zenoh_credentials
+  zenoh_executor:
+    file: ./deploy/secrets/zenoh_executor.json5
+  zenoh_inference:
+    file: ./deploy/secrets/zenoh_inference.json5
+  zenoh_cell:
+    file: ./deploy/secrets/zenoh_cell.json5
+  fsg_api_keys:
+    file: ./deploy/secrets/api_keys.json

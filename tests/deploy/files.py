@@ -15,13 +15,56 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 DOCKERFILE = ROOT / "Dockerfile"
 COMPOSE = ROOT / "docker-compose.yml"
+DEV_OVERRIDE = ROOT / "deploy" / "docker-compose.dev.yml"  # the development override: no credentials
+SECRETS_DIR = "./deploy/secrets/"  # where docker-compose.yml's secret files lie (fsg security init)
 MAKEFILE = ROOT / "Makefile"
 INSTALL_SCRIPT = "scripts/install_runtime.sh"
 IMAGE = "fsg-cell:latest"  # the tag docker-compose.yml gives the image built from our Dockerfile
 
 
-def load_compose() -> dict:
-    return yaml.safe_load(COMPOSE.read_text())
+def load_compose(dev: bool = False) -> dict:
+    """docker-compose.yml; `dev`: with deploy/docker-compose.dev.yml merged over it as compose does
+    (it only replaces the files of top-level secrets)."""
+    compose = yaml.safe_load(COMPOSE.read_text())
+    if dev:
+        over = yaml.safe_load(DEV_OVERRIDE.read_text())
+        assert set(over) == {"secrets"}, "the dev override is expected to swap secret files only"
+        for name, spec in over["secrets"].items():
+            compose["secrets"][name].update(spec)
+    return compose
+
+
+def secret_files(compose: dict, secrets_dir: Path) -> dict[str, str]:
+    """`/run/secrets/<name>` (where a container finds a secret) -> the file on this machine: those of
+    deploy/secrets/ in `secrets_dir` (where the test ran `fsg security init`), others in the tree."""
+    out = {}
+    for name, spec in compose["secrets"].items():
+        f = spec["file"]
+        out[f"/run/secrets/{name}"] = (str(secrets_dir / f.removeprefix(SECRETS_DIR)) if f.startswith(SECRETS_DIR)
+                                       else str((ROOT / f).resolve()))
+    return out
+
+
+def read_dotenv(path: Path) -> dict[str, str]:
+    """KEY=VALUE lines of a .env file (quotes around a value dropped), as compose reads them."""
+    out = {}
+    for line in path.read_text().splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            k, _, v = line.partition("=")
+            out[k.strip()] = v.strip().strip("'\"")
+    return out
+
+
+def local_router_config(router_json5: Path, credentials: Path | None, endpoint: str, out: Path) -> Path:
+    """A router config (the container's /run/secrets/zenoh_router) for an in-process router on this
+    machine: its listen endpoint and its dictionary file mapped here."""
+    text = router_json5.read_text()
+    assert '"tcp/0.0.0.0:7447"' in text, router_json5
+    text = text.replace('"tcp/0.0.0.0:7447"', json.dumps(endpoint))
+    if credentials is not None:
+        text = text.replace('"/run/secrets/zenoh_credentials"', json.dumps(str(credentials)))
+    out.write_text(text)
+    return out
 
 
 _VAR = re.compile(r"\$\{(\w+)(?::?-([^}]*))?\}")
@@ -114,13 +157,18 @@ def image_env() -> dict[str, str]:
     return dockerfile_stages()[-1].env()
 
 
-def container_env(service: dict) -> dict[str, str]:
-    """FSG_* environment of a compose service of our image: the image's ENV, then the service's."""
+def container_env(service: dict, dotenv: dict[str, str] | None = None,
+                  secrets: dict[str, str] | None = None) -> dict[str, str]:
+    """FSG_* environment of a compose service of our image: the image's ENV, then the service's
+    (compose's ${VAR:-default} with the variables of `dotenv`, none by default); `secrets`
+    (secret_files) maps /run/secrets/<name> values to files on this machine."""
     env = {k: v for k, v in image_env().items() if k.startswith("FSG_")}
     svc = service.get("environment") or {}
     if isinstance(svc, list):
         svc = dict(item.split("=", 1) for item in svc)
-    env.update({k: interpolate(str(v)) for k, v in svc.items()})  # compose's ${VAR:-default}, no .env
+    env.update({k: interpolate(str(v), dotenv) for k, v in svc.items()})
+    if secrets:
+        env = {k: secrets.get(v, v) for k, v in env.items()}
     return env
 
 

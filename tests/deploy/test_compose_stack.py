@@ -1,14 +1,15 @@
 """The compose project as processes on this machine (no Docker engine here): an in-process Zenoh
-router stands in for the eclipse/zenoh container; the executor, the inference service, their
-healthchecks and the demo run with the commands and FSG_* environments of docker-compose.yml and
-the Dockerfile (ENV, CMD, HEALTHCHECK), only host names, ports and paths mapped to this machine:
-zenoh:7447 and inference:8000 to free loopback ports, /app/models to models/, /var/lib/fsg to a
-temporary directory. The order is compose's: the router, the executor until its healthcheck
-passes, the service until its healthcheck passes, then the demo."""
+router with the router config secret stands in for the eclipse/zenoh container; the executor, the
+inference service, their healthchecks and the demo run with the commands and FSG_* environments of
+docker-compose.yml and the Dockerfile (ENV, CMD, HEALTHCHECK), only host names, ports and paths
+mapped to this machine: zenoh:7447 and inference:8000 to free loopback ports, /app/models to
+models/, /var/lib/fsg to a temporary directory, /run/secrets/<name> to the files `fsg security
+init` wrote, `.env` to the one it wrote. Secured as by default: Zenoh authentication and access
+control, the service's API keys. The order is compose's: the router, the executor until its
+healthcheck passes, the service until its healthcheck passes, then the demo."""
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
@@ -26,19 +27,29 @@ from .files import (
     container_env,
     dockerfile_stages,
     load_compose,
+    local_router_config,
+    read_dotenv,
+    secret_files,
 )
 
 
 class Local:
     """Maps the compose project's names, ports and paths to this machine; `python` is the
-    interpreter of the environment the commands run in (its `fsg` console script is the image's)."""
+    interpreter of the environment the commands run in (its `fsg` console script is the image's).
+    The secrets and .env are those `fsg security init` writes into tmp/secrets."""
 
     def __init__(self, tmp: Path, python: str = sys.executable):
+        from fsg_tools.security import init
+
         self.python = python
         self.zport, self.hport = free_port(), free_port()
         self.var = tmp / "var-lib-fsg"
         self.var.mkdir()
+        self.files = init(tmp / "secrets")
+        self.secrets = secret_files(load_compose(), tmp / "secrets")
+        self.dotenv = read_dotenv(self.files["env"])  # `cp deploy/secrets/.env .env`
         self.subst = {
+            **self.secrets,
             "tcp/zenoh:7447": f"tcp/127.0.0.1:{self.zport}",
             "http://inference:8000": f"http://127.0.0.1:{self.hport}",
             "http://127.0.0.1:8000/": f"http://127.0.0.1:{self.hport}/",
@@ -67,7 +78,14 @@ class Local:
         return out
 
     def env(self, service: dict) -> dict[str, str]:
-        return {**clean_env(), **{k: self.value(v) for k, v in container_env(service).items()}}
+        return {**clean_env(), **{k: self.value(v) for k, v in container_env(service, self.dotenv).items()}}
+
+    def router_config(self, service: dict, out: Path) -> Path:
+        """The router service's config secret (`-c /run/secrets/...`), listening on the local port."""
+        cmd = service["command"]
+        conf = self.secrets[cmd[cmd.index("-c") + 1]]
+        return local_router_config(Path(conf), Path(self.secrets["/run/secrets/zenoh_credentials"]),
+                                   f"tcp/127.0.0.1:{self.zport}", out)
 
 
 def _healthcheck(local: Local, service: dict, image_hc: list[str]) -> list[str]:
@@ -128,8 +146,10 @@ def test_the_image_environment_runs_the_compose_project(tmp_path):
 
 def run_compose_project(tmp_path: Path, python: str) -> None:
     import zenoh
+    from fsg.zenoh_config import zenoh_config
 
     tmp_path.mkdir(exist_ok=True)
+    (tmp_path / "none.json5").write_text("{}")  # no credentials
     compose = load_compose()
     services = compose["services"]
     final = dockerfile_stages()[-1]
@@ -137,12 +157,8 @@ def run_compose_project(tmp_path: Path, python: str) -> None:
     workdir = tmp_path / "app"  # the image's WORKDIR (the demo writes runs/demo there)
     workdir.mkdir()
 
-    # the router (stands in for the eclipse/zenoh container of the same release)
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("router"))
-    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{local.zport}"]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    router = zenoh.open(conf)
+    # the router (stands in for the eclipse/zenoh container of the same release), with its config secret
+    router = zenoh.open(zenoh.Config.from_file(str(local.router_config(services["zenoh"], tmp_path / "router.json5"))))
     procs = []
     try:
         ex, inf, demo = services["executor"], services["inference"], services["demo"]
@@ -163,6 +179,12 @@ def run_compose_project(tmp_path: Path, python: str) -> None:
         _wait_healthy(inf_hc, inf_env, workdir, procs[-1], timeout=150)
         ready = httpx.get(f"http://127.0.0.1:{local.hport}/readyz", timeout=5).json()
         assert ready["ready"] and ready["zenoh"]["connected"], ready
+        # API keys on by default: no key, no grasp (the health routes stay open, as above)
+        r = httpx.post(f"http://127.0.0.1:{local.hport}/grasp", timeout=10)
+        assert r.status_code == 401, r.text
+        # Zenoh authentication on by default: a client without credentials cannot connect
+        with pytest.raises(Exception, match="Unable to connect"):
+            zenoh.open(zenoh_config("client", [f"tcp/127.0.0.1:{local.zport}"], None, False, tmp_path / "none.json5"))
 
         # the demo profile: the pick loop against the running cell
         r = subprocess.run(local.argv(demo["command"]), env=demo_env, cwd=workdir, capture_output=True,
@@ -196,6 +218,7 @@ def test_executor_without_router_exits_so_compose_restarts_it(tmp_path):
                        text=True, timeout=120)
     assert r.returncode != 0, r.stdout[-2000:]
     assert "READY" not in r.stdout
+    assert "Unable to connect" in r.stderr, r.stderr[-2000:]  # no router, not a missing secret
 
 
 if __name__ == "__main__":  # pragma: no cover

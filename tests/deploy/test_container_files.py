@@ -17,12 +17,13 @@ import json
 import re
 import subprocess
 import sys
+import time
 import tomllib
 from importlib import metadata, resources
+from pathlib import Path
 
 import jsonschema
 import pytest
-import yaml
 from packaging.requirements import Requirement
 from packaging.specifiers import SpecifierSet
 from packaging.version import Version
@@ -37,8 +38,10 @@ from .files import (
     image_env,
     interpolate,
     load_compose,
+    local_router_config,
     make_recipe,
     our_services,
+    secret_files,
 )
 
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
@@ -126,14 +129,23 @@ def test_compose_wiring():
 
 def test_zenoh_router_listens_without_rest_plugin_and_is_in_step_with_the_python_package():
     """Issue 16: the REST plugin (an HTTP PUT on fsg/<cell>/plans moves the arm) is off and no port
-    of it is published (this test pinned it published as 8001 before)."""
+    of it is published (this test pinned it published as 8001 before); the router reads its config
+    from a secret, which listens on 7447 without multicast scouting, with credentials (the template
+    `fsg security init` copies) and without (the development override's)."""
+    import zenoh
+
     z = load_compose()["services"]["zenoh"]
     image, tag = interpolate(z["image"]).split(":")
     assert image == "eclipse/zenoh"
     cmd = z["command"]
-    assert cmd[cmd.index("--listen") + 1] == "tcp/0.0.0.0:7447"
+    assert cmd[cmd.index("-c") + 1] == "/run/secrets/zenoh_router" and "zenoh_router" in z["secrets"]
     assert cmd[cmd.index("--rest-http-port") + 1] == "none"
     assert z["ports"] == ["7447:7447"]
+    for f in (ROOT / "deploy" / "zenoh" / "router.json5", ROOT / load_compose(dev=True)["secrets"]["zenoh_router"]["file"]):
+        conf = zenoh.Config.from_file(str(f))
+        assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/0.0.0.0:7447"], f
+        assert json.loads(conf.get_json("scouting/multicast/enabled")) is False, f
+        assert "rest" not in (json.loads(conf.get_json("plugins")) or {}), f
     spec = next(SpecifierSet(str(Requirement(r).specifier)) for r in PYPROJECT["project"]["dependencies"]
                 if Requirement(r).name == "eclipse-zenoh")
     installed = Version(metadata.version("eclipse-zenoh"))
@@ -257,22 +269,37 @@ def _check_env(settings_cls, prefix: str, env: dict[str, str], monkeypatch):
         assert with_v != without_v, var
 
 
-def test_inference_environment_is_real_settings(monkeypatch):
+@pytest.fixture(scope="module")
+def secrets(tmp_path_factory):
+    """/run/secrets/<name> -> the files `fsg security init` wrote here (docker-compose.yml's secrets)."""
+    from fsg_tools.security import init
+
+    d = tmp_path_factory.mktemp("secrets") / "secrets"
+    init(d)
+    return secret_files(load_compose(), d)
+
+
+def test_inference_environment_is_real_settings(monkeypatch, secrets):
+    from fsg_inference.auth import Auth
     from fsg_inference.settings import Settings
 
-    env = container_env(load_compose()["services"]["inference"])
-    assert {"FSG_MODELS_DIR", "FSG_CELL", "FSG_ZENOH_MODE", "FSG_ZENOH_CONNECT"} <= set(env)
+    env = container_env(load_compose()["services"]["inference"], secrets=secrets)
+    assert {"FSG_MODELS_DIR", "FSG_CELL", "FSG_ZENOH_MODE", "FSG_ZENOH_CONNECT", "FSG_ZENOH_CONFIG",
+            "FSG_API_KEYS_FILE"} <= set(env)
     assert not [v for v in env if v.startswith("FSG_EXECUTOR_")]
     _check_env(Settings, "FSG_", env, monkeypatch)
     _, s = _read_by(Settings, env, monkeypatch)
     assert s.zenoh_mode == "client" and s.zenoh_connect == ["tcp/zenoh:7447"] and str(s.models_dir) == "/app/models"
+    assert {k.name for k in Auth(s).keys} == {"operator", "viewer", "prometheus"}  # keys on by default
 
 
-def test_executor_environment_is_real_settings(monkeypatch):
+def test_executor_environment_is_real_settings(monkeypatch, secrets):
     from fsg_executor.config import ExecutorConfig
 
     svc = load_compose()["services"]["executor"]
-    env = {k: str(v) for k, v in svc["environment"].items()}
+    env = {k: secrets.get(str(v), str(v)) for k, v in svc["environment"].items()}
+    # FSG_ZENOH_CONFIG is for its healthcheck's client (`fsg executor state`): the executor's own user
+    assert env.pop("FSG_ZENOH_CONFIG") == env["FSG_EXECUTOR_ZENOH__CONFIG"]
     _check_env(ExecutorConfig, "FSG_EXECUTOR_", env, monkeypatch)
     # the image's own FSG_* variables are the service's settings, ignored by the executor
     from fsg_inference.settings import Settings
@@ -420,42 +447,64 @@ def test_runtime_install_set_resolves_without_torch(tmp_path):
     assert not {n for n in names if n == "torch" or n.startswith("nvidia-") or n == "triton"}, names
 
 
-# ---- the secured deployment (deploy/docker-compose.secure.yml, README "Security") --------------
+# ---- secured by default; the development override (README "Security") -------------------------
 
 
-def test_the_secure_override_validates_and_names_real_settings_and_generated_files(monkeypatch, tmp_path):
-    from fsg_executor.config import ExecutorConfig
-    from fsg_inference.settings import Settings
+def test_every_secret_is_declared_mounted_and_written_by_security_init(tmp_path):
     from fsg_tools.security import init
 
-    over = yaml.safe_load((ROOT / "deploy" / "docker-compose.secure.yml").read_text())
-    merged = copy.deepcopy(load_compose())
-    for name, svc in over["services"].items():
-        for k, v in svc.items():
-            if isinstance(v, dict):
-                merged["services"][name].setdefault(k, {}).update(v)
-            else:
-                merged["services"][name][k] = v
-    merged["secrets"] = over["secrets"]
-    compose_validator().validate(_interpolated(merged))
-    written = {p.name for p in init(tmp_path / "secrets").values()}
+    compose = load_compose()
+    written = {p.relative_to(tmp_path / "s").as_posix() for p in init(tmp_path / "s").values()}
+    for name, spec in compose["secrets"].items():  # each a file `fsg security init` writes
+        assert spec["file"].startswith("./deploy/secrets/"), name
+        assert spec["file"].removeprefix("./deploy/secrets/") in written, name
+    for name, svc in compose["services"].items():
+        mounted = set(svc.get("secrets", []))
+        assert mounted <= set(compose["secrets"]), name
+        named = [str(v) for v in (svc.get("environment") or {}).values() if str(v).startswith("/run/secrets/")]
+        named += [a for a in svc.get("command", []) if a.startswith("/run/secrets/")]
+        assert {v.removeprefix("/run/secrets/") for v in named} <= mounted, (name, named)
+    # each part of the cell has its own Zenoh user; the service its API keys
+    env = {n: compose["services"][n]["environment"] for n in ("executor", "inference", "demo")}
+    assert (env["executor"]["FSG_EXECUTOR_ZENOH__CONFIG"], env["inference"]["FSG_ZENOH_CONFIG"],
+            env["demo"]["FSG_ZENOH_CONFIG"]) == ("/run/secrets/zenoh_executor", "/run/secrets/zenoh_inference",
+                                                 "/run/secrets/zenoh_cell")
+    assert env["inference"]["FSG_API_KEYS_FILE"] == "/run/secrets/fsg_api_keys" and "FSG_API_KEYS" not in env["inference"]
+    # the router's dictionary file is a secret the router mounts
+    assert '"/run/secrets/zenoh_credentials"' in (ROOT / "deploy" / "zenoh" / "router.json5").read_text()
+    assert "zenoh_credentials" in compose["services"]["zenoh"]["secrets"]
 
-    def local(env):  # /run/secrets/<name> -> the file `init` wrote for that secret
-        return {k: str(tmp_path / "secrets" / over["secrets"][v.rsplit("/", 1)[1]]["file"].rsplit("/", 1)[1])
-                if v.startswith("/run/secrets/") else v for k, v in env.items()}
 
-    inf = over["services"]["inference"]["environment"]
-    _check_env(Settings, "FSG_", local(inf), monkeypatch)
-    ex = over["services"]["executor"]["environment"]
-    _check_env(ExecutorConfig, "FSG_EXECUTOR_", local({k: v for k, v in ex.items() if k.startswith("FSG_EXECUTOR_")}),
-               monkeypatch)
-    assert ex["FSG_ZENOH_CONFIG"] == ex["FSG_EXECUTOR_ZENOH__CONFIG"]  # the healthcheck's client, same user
-    # every secret a service names is declared, and is a file `fsg_tools.security init` writes
-    for name, svc in over["services"].items():
-        for sec in svc.get("secrets", []):
-            src = over["secrets"][sec]["file"]
-            assert src.startswith("./deploy/secrets/") and src.rsplit("/", 1)[1] in written, (name, sec)
-            for var in (svc.get("environment") or {}).values():
-                assert not var.startswith("/run/secrets/") or var.rsplit("/", 1)[1] in over["secrets"], var
-    z = over["services"]["zenoh"]["command"]
-    assert z[z.index("-c") + 1] == "/run/secrets/zenoh_router" and z[z.index("--rest-http-port") + 1] == "none"
+def test_the_dev_override_validates_and_opens_everything(monkeypatch, tmp_path):
+    import zenoh
+    from fsg.net import free_port
+    from fsg.zenoh_config import zenoh_config
+    from fsg_inference.auth import Auth
+    from fsg_inference.settings import Settings
+
+    dev = load_compose(dev=True)
+    compose_validator().validate(_interpolated(dev))
+    files = secret_files(dev, tmp_path)
+    for f in files.values():  # files of the tree (deploy/dev/), nothing from deploy/secrets/
+        assert f.startswith(str(ROOT / "deploy" / "dev")) and Path(f).is_file(), f
+    _, s = _read_by(Settings, container_env(dev["services"]["inference"], secrets=files), monkeypatch)
+    assert not Auth(s).enabled  # no key: every route open
+    # the router without authentication: clients without credentials connect and a plan goes through
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    conf = local_router_config(ROOT / "deploy" / "dev" / "router.json5", None, ep, tmp_path / "router.json5")
+    router = zenoh.open(zenoh_config("router", None, None, False, conf))
+    try:
+        peers = [zenoh.open(zenoh_config("client", [ep], None, False, files[f"/run/secrets/{u}"]))
+                 for u in ("zenoh_executor", "zenoh_inference")]
+        got = []
+        sub = peers[0].declare_subscriber("fsg/cell1/plans", lambda smp: got.append(smp.payload.to_bytes()))
+        t_end = time.monotonic() + 10
+        while not got and time.monotonic() < t_end:
+            peers[1].put("fsg/cell1/plans", b"{}")
+            time.sleep(0.2)
+        assert got, "no plan went through the development router"
+        sub.undeclare()
+        for p in peers:
+            p.close()
+    finally:
+        router.close()

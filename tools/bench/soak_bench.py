@@ -58,11 +58,14 @@ def _pct(v: list[float]) -> dict:
 
 def http_soak(models_dir: Path, model: str = "fsg", clients: int = 8, duration_s: float = 60.0, seed: int = 0,
               log_dir: Path | None = None, warmup_per_client: int = 3) -> dict:
+    import logging
+
     import httpx
     from fsg_tools.cell_processes import ServiceProcess
 
     from .serve_bench import encode_request, ensure_model, multipart_body, synthetic_frame
 
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # no log line per request in the measured loop
     mdir, random_weights = ensure_model(Path(models_dir), model, seed)
     body, ctype = multipart_body(encode_request(*synthetic_frame(seed)))
     headers = {"content-type": ctype}
