@@ -23,6 +23,9 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .settings import Settings
 
+# after a refusal the connection stays half open this long (its input read and dropped), so that the
+# client reads the answer before the close: closing with unread input would send it a reset
+_LINGER_S = 1.0
 # one transport read adds at most this much (asyncio's selector transports read 256 KiB at most):
 # h11's own bound sits above ours so that ours answers first, with 431
 _READ_MAX = 256 * 1024
@@ -41,12 +44,15 @@ class GuardedH11Protocol(H11Protocol):
     max_header_bytes: int = 16 * 1024
 
     _head_timer: asyncio.TimerHandle | None = None
+    _refused = False
 
     def connection_made(self, transport) -> None:  # type: ignore[override]
         super().connection_made(transport)
         self._arm_head_timer()
 
     def data_received(self, data: bytes) -> None:
+        if self._refused:
+            return  # answered 408 / 431: the rest is dropped until the close
         super().data_received(data)
         if self.transport.is_closing() or self.conn.their_state is not h11.IDLE:
             return  # closed (a bad request), or the head arrived: the timer waits for the response
@@ -85,8 +91,14 @@ class GuardedH11Protocol(H11Protocol):
     def _refuse(self, status: int, reason: str) -> None:
         self.logger.warning("closing connection from %s: %d %s (request head)",
                             f"{self.client[0]}:{self.client[1]}" if self.client else "?", status, reason)
+        self._refused = True
+        self._cancel_head_timer()
         self.transport.write(_raw_response(status, reason))
-        self.transport.close()
+        if self.transport.can_write_eof():  # plain TCP: FIN after the answer, close a little later
+            self.transport.write_eof()
+            self.loop.call_later(_LINGER_S, self.transport.close)
+        else:  # TLS
+            self.transport.close()
 
 
 def protocol_class(settings: Settings) -> type[GuardedH11Protocol]:

@@ -6,6 +6,7 @@ loopback, raw sockets for the hostile clients."""
 
 from __future__ import annotations
 
+import select
 import socket
 import threading
 import time
@@ -41,22 +42,30 @@ def read_until_closed(s: socket.socket, limit_s: float = 20.0) -> bytes:
 
 
 class Trickler(threading.Thread):
-    """Sends the first line of a request head, then one header byte every 0.1 s, never the end."""
+    """Sends the first line of a request head, then one header byte every 0.1 s, never the end;
+    reads what the server answers until it closes the connection."""
 
     def __init__(self, srv):
         super().__init__(daemon=True)
         self.sock = connect(srv)
         self.sock.sendall(HEAD[:20])
         self.stop = threading.Event()
-        self.cut_off = threading.Event()
+        self.closed = threading.Event()  # the server closed the connection (end of stream or reset)
+        self.got = b""
 
     def run(self):
-        while not self.stop.wait(0.1):
+        while not self.stop.is_set():
             try:
-                self.sock.sendall(b"X")
-            except OSError:  # the server closed the connection
-                self.cut_off.set()
-                return
+                if select.select([self.sock], [], [], 0.1)[0]:
+                    data = self.sock.recv(65536)
+                    if not data:
+                        break
+                    self.got += data
+                else:
+                    self.sock.sendall(b"X")
+            except OSError:
+                break
+        self.closed.set()
 
 
 def test_a_trickled_head_gets_408_and_is_cut_off_while_others_are_served(srv, scene):
@@ -71,13 +80,13 @@ def test_a_trickled_head_gets_408_and_is_cut_off_while_others_are_served(srv, sc
             assert r.status_code == 200, r.text
             assert c.get("/readyz").status_code == 200
         for t in slow:
-            got = read_until_closed(t.sock)
-            assert got.startswith(b"HTTP/1.1 408 Request Timeout"), got
-            assert b"connection: close" in got.lower()
-            assert t.cut_off.wait(10)  # and the sender's writes fail: closed, not just answered
+            assert t.closed.wait(20), "a trickling client was not cut off"
+            assert t.got.startswith(b"HTTP/1.1 408 Request Timeout"), t.got
+            assert b"connection: close" in t.got.lower()
     finally:
         for t in slow:
             t.stop.set()
+            t.join(5)
             t.sock.close()
 
 
