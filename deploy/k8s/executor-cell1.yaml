@@ -1,7 +1,8 @@
 # The executor of cell1: one pod (a cell has one arm), a stable name and its own journal volume, so
 # a StatefulSet of 1 per cell (another cell: a copy with its name and FSG_EXECUTOR_CELL). Simulated
 # arm here (FSG_EXECUTOR_ADAPTER sim); a real UR takes the ur_rtde adapter's settings. The probes
-# ask the executor's state through the router, as docker-compose.yml's healthcheck does.
+# ask the executor's state through the router, as docker-compose.yml's healthcheck does. Its Zenoh
+# user from the Secret (zenoh.yaml says how to make it).
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -29,8 +30,11 @@ spec:
             - {name: FSG_EXECUTOR_ZENOH__MODE, value: client}
             - {name: FSG_EXECUTOR_ZENOH__CONNECT, value: '["tcp/zenoh:7447"]'}
             - {name: FSG_EXECUTOR_JOURNAL_PATH, value: /var/lib/fsg/journal.sqlite}
+            - {name: FSG_EXECUTOR_ZENOH__CONFIG, value: /run/secrets/zenoh_executor}
+            - {name: FSG_ZENOH_CONFIG, value: /run/secrets/zenoh_executor}  # for the probes' `fsg executor state`
           volumeMounts:
             - {name: journal, mountPath: /var/lib/fsg}
+            - {name: secrets, mountPath: /run/secrets, readOnly: true}
           readinessProbe:
             exec:
               command: ["fsg", "executor", "state", "--cell", "cell1", "--mode", "client", "--connect", "tcp/zenoh:7447"]
@@ -47,6 +51,13 @@ spec:
             requests: {cpu: 500m, memory: 512Mi}
             limits: {memory: 2Gi}
           securityContext: {allowPrivilegeEscalation: false, capabilities: {drop: ["ALL"]}}
+      volumes:
+        - name: secrets
+          secret:
+            secretName: fsg-cell1-secrets
+            defaultMode: 0440
+            items:
+              - {key: zenoh_executor, path: zenoh_executor}
   volumeClaimTemplates:
     - metadata:
         name: journal

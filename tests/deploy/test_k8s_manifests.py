@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from .files import ROOT, interpolate, load_compose
-from .test_container_files import _check_env, fsg_args
+from .test_container_files import _check_env, fsg_args, secrets  # noqa: F401 - secrets: a fixture
 
 K8S = ROOT / "deploy" / "k8s"
 
@@ -88,7 +88,7 @@ def test_services_select_their_pods_and_name_served_ports():
             assert port["targetPort"] in names, (svc["metadata"]["name"], port)
 
 
-def test_inference_replicas_probe_readyz_and_healthz_of_the_served_port(monkeypatch):
+def test_inference_replicas_probe_readyz_and_healthz_of_the_served_port(monkeypatch, secrets):  # noqa: F811
     from fsg_inference.settings import Settings
 
     dep = _one("Deployment", "inference")
@@ -99,14 +99,14 @@ def test_inference_replicas_probe_readyz_and_healthz_of_the_served_port(monkeypa
     assert c["readinessProbe"]["httpGet"] == {"path": "/readyz", "port": port["name"]}
     assert c["livenessProbe"]["httpGet"] == {"path": "/healthz", "port": port["name"]}
     env = _env(c)
-    _check_env(Settings, "FSG_", env, monkeypatch)
+    _check_env(Settings, "FSG_", {k: secrets.get(v, v) for k, v in env.items()}, monkeypatch)
     compose = load_compose()["services"]["inference"]["environment"]
-    for k in ("FSG_CELL", "FSG_ZENOH_MODE", "FSG_ZENOH_CONNECT"):
+    for k in ("FSG_CELL", "FSG_ZENOH_MODE", "FSG_ZENOH_CONNECT", "FSG_ZENOH_CONFIG", "FSG_API_KEYS_FILE"):
         assert env[k] == compose[k]
     assert "FSG_REPLICA_ID" not in env  # each pod its own default id (<pod name>-<pid>)
 
 
-def test_one_executor_statefulset_per_cell_with_its_journal(monkeypatch):
+def test_one_executor_statefulset_per_cell_with_its_journal(monkeypatch, secrets):  # noqa: F811
     from fsg_executor.cli import _cmd_run, _cmd_state, build_config
     from fsg_executor.config import ExecutorConfig
 
@@ -119,15 +119,15 @@ def test_one_executor_statefulset_per_cell_with_its_journal(monkeypatch):
         gov = _one("Service", s["spec"]["serviceName"])
         assert gov["spec"]["clusterIP"] == "None"
         (c,) = s["spec"]["template"]["spec"]["containers"]
-        env = _env(c)
+        env = {k: secrets.get(v, v) for k, v in _env(c).items()}
+        assert env.pop("FSG_ZENOH_CONFIG") == env["FSG_EXECUTOR_ZENOH__CONFIG"]  # the probes' client: its user
         _check_env(ExecutorConfig, "FSG_EXECUTOR_", env, monkeypatch)
         monkeypatch.setattr("os.environ", env)
         args = fsg_args(c["command"])
         assert args.func is _cmd_run
         cfg = build_config(args)
         (claim,) = s["spec"]["volumeClaimTemplates"]
-        (mount,) = c["volumeMounts"]
-        assert mount["name"] == claim["metadata"]["name"]
+        (mount,) = [m for m in c["volumeMounts"] if m["name"] == claim["metadata"]["name"]]
         assert str(cfg.journal_path).startswith(mount["mountPath"].rstrip("/") + "/")
         for probe in ("readinessProbe", "livenessProbe"):
             hc = fsg_args(c[probe]["exec"]["command"])
@@ -141,3 +141,43 @@ def test_the_router_runs_as_in_compose():
     assert c["image"] == interpolate(compose["image"])  # the release the compose file defaults to
     assert _one("Service", "zenoh")["spec"]["ports"][0]["port"] == 7447
 
+
+
+def _pods():
+    return [(d["metadata"]["name"], d["spec"]["template"]["spec"]) for _, d in _docs()
+            if d["kind"] in ("Deployment", "StatefulSet")]
+
+
+def test_every_secret_a_pod_names_is_mounted_from_the_cells_secret_of_compose_names():
+    """As docker-compose.yml's: each /run/secrets/<name> a pod's environment or arguments name is
+    an item <name> of the cell's Secret mounted at /run/secrets, <name> a secret of the compose file
+    (a file `fsg security init` writes), and the Secret's documented `kubectl create secret` takes
+    each from the compose file's own file."""
+    import re
+
+    compose_secrets = load_compose()["secrets"]
+    secret_names = set()
+    for name, spec in _pods():
+        named = set()
+        for c in spec["containers"]:
+            vals = [e["value"] for e in c.get("env", [])] + c.get("args", []) + c.get("command", [])
+            named |= {v.removeprefix("/run/secrets/") for v in vals if v.startswith("/run/secrets/")}
+            mounts = {m["name"]: m for m in c.get("volumeMounts", [])}
+            if named:
+                assert mounts["secrets"]["mountPath"] == "/run/secrets" and mounts["secrets"]["readOnly"], name
+        assert named, f"{name} names no credentials: the cell is secured by default"
+        if "zenoh_router" in named:  # and what the router's config names (its credentials dictionary)
+            named |= set(re.findall(r"/run/secrets/(\w+)", (ROOT / "deploy" / "zenoh" / "router.json5").read_text()))
+        vol = next(v for v in spec["volumes"] if v["name"] == "secrets")["secret"]
+        items = {i["key"]: i["path"] for i in vol["items"]}
+        assert named == set(items) and all(k == p for k, p in items.items()), (name, named, items)
+        assert set(items) <= set(compose_secrets), name
+        secret_names.add(vol["secretName"])
+    assert secret_names == {"fsg-cell1-secrets"}
+    text = (K8S / "zenoh.yaml").read_text()
+    made = dict(re.findall(r"--from-file=(\w+)=(\S+)", text))
+    used = {i["key"] for _, spec in _pods() for v in spec["volumes"] if v["name"] == "secrets"
+            for i in v["secret"]["items"]}
+    assert set(made) == used
+    for key, path in made.items():
+        assert "./" + path == compose_secrets[key]["file"], key
