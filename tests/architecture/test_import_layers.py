@@ -49,10 +49,10 @@ def lint_with(tmp_path, module: str, line: str) -> str:
 
 
 def test_a_core_module_importing_a_service_breaks_both_contracts(tmp_path):
-    out = lint_with(tmp_path, "fsg/geometry.py", "def _violation():\n    from fsg_executor import client")
+    out = lint_with(tmp_path, "fsg/geometry/pinhole.py", "def _violation():\n    from fsg_executor import client")
     assert "one direction: core <- services <- tools BROKEN" in out
     assert "fsg imports no service and no tool BROKEN" in out
-    assert "fsg.geometry -> fsg_executor.client" in out
+    assert "fsg.geometry.pinhole -> fsg_executor.client" in out
 
 
 def test_a_service_importing_a_tool_breaks_the_layers(tmp_path):
