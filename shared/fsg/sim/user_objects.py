@@ -7,7 +7,7 @@ The file holds a list of objects (or a mapping with the list under "objects"), e
     mesh          an OBJ file, or a URDF whose first link's visual mesh (else its collision mesh)
                   is used with that element's <origin> and scale; path relative to the file
     scale         mesh units -> metres: a number or [sx, sy, sz] (default 1; 0.001 for millimetres)
-    material      one of `fsg.sim.objects.MATERIALS` (decides how the fuzzy-depth sensor sees it)
+    material      one of `fsg.sim.MATERIALS` (decides how the fuzzy-depth sensor sees it)
     mass_kg       optional; else the URDF's <inertial><mass>, else the mesh volume (closed mesh; its
                   convex hull otherwise) times MATERIAL_DENSITY: give it for hollow objects whose
                   mesh is their outer surface
@@ -15,7 +15,7 @@ The file holds a list of objects (or a mapping with the list under "objects"), e
     rgba          optional [r, g, b, a], 0..1 (default: from the material, seeded by the name)
 
 Canonical pose: the mesh frame (z up), the body origin at the centre of its bounding box, as for
-the built-in objects; categories follow from geometry and material (`objects._categories`).
+the built-in objects; categories follow from geometry and material (`fsg.sim.objects.spec.categories_of`).
 PyBullet collides with the mesh's convex hull. Every entry is checked before anything runs
 (file, mesh readable by PyBullet, material, numbers, names, size for the hand: some horizontal
 width <= HAND_OPENING_M, height <= MAX_HEIGHT_M); all problems are raised together as one
@@ -33,8 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import objects
-from .objects import ObjectSpec, Part
+from .objects import FAMILIES, MESH_FAMILIES, ObjectSpec, Part, read_obj
+from .objects.colours import glass_rgba, metal_rgba, vivid
+from .objects.materials import MATERIAL_DENSITY, MATERIALS, optical_class
+from .objects.parts import assemble, part_points, quat_axis, quat_mul, quat_zy, solid_mass
+from .objects.spec import categories_of
 
 HAND_OPENING_M = 0.10  # the soft hand's opening: an object needs a horizontal width <= this
 MAX_HEIGHT_M = 0.18  # tallest object the hand and camera layout take
@@ -132,19 +135,19 @@ def _entry(e, base: Path, errs: list[str]):
         return None
     part = Part("mesh", scale, (0.0, 0.0, 0.0), quat, mesh=str(mesh))
     try:
-        parts, dims = objects._assemble((part,))
-        _check_size(objects._part_points(part)[:, :2], dims)
+        parts, dims = assemble((part,))
+        _check_size(part_points(part)[:, :2], dims)
     except _Bad as exc:
         errs.append(str(exc))
         return None
     name, material = values["name"], values["material"]
-    mass = values["mass_kg"] or urdf_mass or objects._mass(_volume(mesh, scale), objects.MATERIAL_DENSITY[material])
+    mass = values["mass_kg"] or urdf_mass or solid_mass(_volume(mesh, scale), MATERIAL_DENSITY[material])
     rng = np.random.default_rng(zlib.crc32(name.encode()))
-    opt = objects.optical_class(material)
-    rgba = values["rgba"] or (objects._glass_rgba(rng) if opt == "transparent" else
-                              objects._metal_rgba(rng, material) if opt == "specular" else objects._vivid(rng))
+    opt = optical_class(material)
+    rgba = values["rgba"] or (glass_rgba(rng) if opt == "transparent" else
+                              metal_rgba(rng, material) if opt == "specular" else vivid(rng))
     return ObjectSpec(
-        shape_id=f"user/{name}", family=name, categories=objects._categories(material, dims), material=material,
+        shape_id=f"user/{name}", family=name, categories=categories_of(material, dims), material=material,
         dims=dims, height_m=dims[2], mass=float(mass), rgba=tuple(float(c) for c in rgba),
         friction=_FRICTION[opt], parts=parts, seed=0, split="user", upright_prob=values["upright_prob"])
 
@@ -167,16 +170,16 @@ def _name(v) -> str:
         raise _Bad("name", "missing")
     if not isinstance(v, str) or not _NAME.match(v):
         raise _Bad("name", f"{v!r}: 1-64 letters, digits, '_', '.', '-' expected")
-    if v in objects.FAMILIES or v in objects.MESH_FAMILIES:
+    if v in FAMILIES or v in MESH_FAMILIES:
         raise _Bad("name", f"{v!r} is a built-in object family; choose another")
     return v
 
 
 def _material(v) -> str:
     if v is None:
-        raise _Bad("material", f"missing; one of {', '.join(sorted(objects.MATERIALS))}")
-    if v not in objects.MATERIALS:
-        raise _Bad("material", f"unknown {v!r}; one of {', '.join(sorted(objects.MATERIALS))}")
+        raise _Bad("material", f"missing; one of {', '.join(sorted(MATERIALS))}")
+    if v not in MATERIALS:
+        raise _Bad("material", f"unknown {v!r}; one of {', '.join(sorted(MATERIALS))}")
     return v
 
 
@@ -230,7 +233,7 @@ def _mesh(v, base: Path, scale):
     elif path.suffix.lower() != ".obj":
         raise _Bad("mesh", f"{v!r} is neither an OBJ (.obj) nor a URDF (.urdf) file")
     try:
-        verts, faces = objects.read_obj(str(path), faces=True)
+        verts, faces = read_obj(str(path), faces=True)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise _Bad("mesh", f"cannot read {path.name}: {exc}") from None
     if len(verts) < 4 or not faces:
@@ -277,7 +280,7 @@ def _urdf_mesh(path: Path, given: str):
     if mesh.suffix.lower() != ".obj":
         raise _Bad("mesh", f"URDF {given!r}: mesh {fn!r} is not an OBJ (.obj) file")
     # URDF rpy: fixed-axis roll, pitch, yaw = R_z(yaw) R_y(pitch) R_x(roll)
-    q = objects._quat_mul(objects._quat_zy(rpy[2], rpy[1]), objects._quat_axis((1, 0, 0), rpy[0]))
+    q = quat_mul(quat_zy(rpy[2], rpy[1]), quat_axis((1, 0, 0), rpy[0]))
     return mesh, scale, q, (mass if mass and mass > 0 else None)
 
 
@@ -312,7 +315,7 @@ def _check_size(xy: np.ndarray, dims) -> None:
 def _volume(path: Path, scale) -> float:
     """Volume (m^3) of the scaled mesh: signed volume when every edge joins two faces (closed),
     else that of the convex hull (what PyBullet collides with)."""
-    v, faces = objects.read_obj(str(path), faces=True)
+    v, faces = read_obj(str(path), faces=True)
     v = v * np.asarray(scale)
     edges: dict[tuple[int, int], int] = {}
     vol = 0.0
