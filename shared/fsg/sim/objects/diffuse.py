@@ -37,7 +37,7 @@ def dice(split, seed, rng):
     mat = "plastic" if rng.uniform() < 0.7 else "wood"
     parts = (Part("box", (a / 2, a / 2, a / 2)),)
     return make_spec(split, "dice", seed, mat, parts, (a, a, a), solid_mass(a ** 3, 900), vivid(rng), friction=0.7,
-                 upright_prob=0.0)
+                     upright_prob=0.0)
 
 
 def battery(split, seed, rng):
@@ -46,7 +46,7 @@ def battery(split, seed, rng):
     q = quat_axis((0, 1, 0), math.pi / 2)
     parts = (Part("cylinder", (r, L), quat=q),)
     return make_spec(split, "battery", seed, "plastic", parts, (L, 2 * r, 2 * r), solid_mass(math.pi * r * r * L, 2500),
-                 vivid(rng), friction=0.7)
+                     vivid(rng), friction=0.7)
 
 
 def eraser(split, seed, rng):
@@ -60,7 +60,7 @@ def box(split, seed, rng):
     mat = ("cardboard", "plastic", "wood")[int(rng.integers(3))]
     parts = (Part("box", (lx / 2, ly / 2, lz / 2)),)
     return make_spec(split, "box", seed, mat, parts, (lx, ly, lz), solid_mass(lx * ly * lz, 300), vivid(rng), friction=0.8,
-                 upright_prob=0.6)
+                     upright_prob=0.6)
 
 
 def can(split, seed, rng):
@@ -69,7 +69,7 @@ def can(split, seed, rng):
     mat = ("ceramic", "plastic", "cardboard")[int(rng.integers(3))]
     parts = (Part("cylinder", (r, h)),)
     return make_spec(split, "can", seed, mat, parts, (2 * r, 2 * r, h), solid_mass(math.pi * r * r * h, 400), vivid(rng),
-                 friction=0.8, upright_prob=0.6)
+                     friction=0.8, upright_prob=0.6)
 
 
 def plate(split, seed, rng):
@@ -104,7 +104,7 @@ def button(split, seed, rng):
     """Plastic button: a disc 12-30 mm across, 2-4 mm thick (small, flat)."""
     r, t = rng.uniform(0.006, 0.015), rng.uniform(0.002, 0.004)
     return make_spec(split, "button", seed, "plastic", (Part("cylinder", (r, t)),), (2 * r, 2 * r, t),
-                 solid_mass(math.pi * r * r * t, 1150), vivid(rng), friction=0.7)
+                     solid_mass(math.pi * r * r * t, 1150), vivid(rng), friction=0.7)
 
 
 def tall_box(split, seed, rng):
@@ -112,7 +112,7 @@ def tall_box(split, seed, rng):
     lx, ly, lz = rng.uniform(0.03, 0.07), rng.uniform(0.04, 0.09), rng.uniform(0.10, 0.18)
     mat = pick(rng, ("cardboard", "cardboard", "plastic"))
     return make_spec(split, "tall_box", seed, mat, (Part("box", (lx / 2, ly / 2, lz / 2)),), (lx, ly, lz),
-                 solid_mass(lx * ly * lz, 250), vivid(rng), friction=0.8, upright_prob=0.4)
+                     solid_mass(lx * ly * lz, 250), vivid(rng), friction=0.8, upright_prob=0.4)
 
 
 def cup(split, seed, rng):
@@ -130,4 +130,4 @@ def cup(split, seed, rng):
     parts, dims = assemble(parts)
     mat = pick(rng, ("ceramic", "ceramic", "plastic"))
     return make_spec(split, "cup", seed, mat, parts, dims, shell_mass(r, h, 0.0035, 2300 if mat == "ceramic" else 1100),
-                 vivid(rng), friction=0.8, upright_prob=0.8)
+                     vivid(rng), friction=0.8, upright_prob=0.8)

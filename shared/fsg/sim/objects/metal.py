@@ -37,7 +37,7 @@ def bowl(split, seed, rng):
     kind = "steel" if rng.uniform() < 0.7 else "chrome"
     # 0.8 mm sheet steel (the collision walls are thicker): 60-90 g like a small stainless bowl
     return make_spec(split, "bowl", seed, kind, parts, (2 * r, 2 * r, h), solid_mass(2 * math.pi * r * (h + 0.5 * r) * 0.0008, 7800),
-                 metal_rgba(rng, kind), friction=0.5, upright_prob=0.9)
+                     metal_rgba(rng, kind), friction=0.5, upright_prob=0.9)
 
 
 def spoon(split, seed, rng):
@@ -51,7 +51,7 @@ def spoon(split, seed, rng):
              Part("box", (lh / 2, hw, hz / 2), (-L / 2 + lh / 2, 0, -zb / 2 + hz / 2)))
     kind = "steel" if rng.uniform() < 0.6 else "chrome"
     return make_spec(split, "spoon", seed, kind, parts, (L, 2 * rb, zb), solid_mass(lh * 2 * hw * hz + math.pi * rb * rb * zb * 0.3, 7800),
-                 metal_rgba(rng, kind), friction=0.5)
+                     metal_rgba(rng, kind), friction=0.5)
 
 
 def metal_cap(split, seed, rng):
@@ -60,7 +60,7 @@ def metal_cap(split, seed, rng):
     kind = ("aluminium", "steel", "brass")[int(rng.integers(3))]
     parts = (Part("cylinder", (r, h)),)
     return make_spec(split, "metal_cap", seed, kind, parts, (2 * r, 2 * r, h), solid_mass(math.pi * r * r * h, 1500),
-                 metal_rgba(rng, kind), friction=0.5, upright_prob=0.9)
+                     metal_rgba(rng, kind), friction=0.5, upright_prob=0.9)
 
 
 def key(split, seed, rng):
@@ -74,7 +74,7 @@ def key(split, seed, rng):
              Part("box", (lb / 5, wb / 2 * 0.6, t / 2), (L / 2 - lb / 2, wb * 0.55, 0)))
     kind = "brass" if rng.uniform() < 0.5 else "steel"
     return make_spec(split, "key", seed, kind, parts, (L, 2 * rh, t), solid_mass(math.pi * rh * rh * t + lb * wb * t, 8500),
-                 metal_rgba(rng, kind), friction=0.5)
+                     metal_rgba(rng, kind), friction=0.5)
 
 
 def coin(split, seed, rng):
@@ -83,7 +83,7 @@ def coin(split, seed, rng):
     kind = ("brass", "steel", "aluminium")[int(rng.integers(3))]
     parts = (Part("cylinder", (r, t)),)
     return make_spec(split, "coin", seed, kind, parts, (2 * r, 2 * r, t), solid_mass(math.pi * r * r * t, 8000),
-                 metal_rgba(rng, kind), friction=0.5)
+                     metal_rgba(rng, kind), friction=0.5)
 
 
 def _metal(rng, kinds=("steel", "chrome")):
@@ -159,7 +159,7 @@ def foil(split, seed, rng):
         parts.append(Part("box", half, pos, q))
     parts, dims = assemble(parts)
     return make_spec(split, "foil", seed, "aluminium", parts, dims, solid_mass(parts_volume(parts) * 0.1, 2700),
-                 metal_rgba(rng, "aluminium"), friction=0.6)
+                     metal_rgba(rng, "aluminium"), friction=0.6)
 
 
 def crown_cap(split, seed, rng):
@@ -169,24 +169,24 @@ def crown_cap(split, seed, rng):
     t, n = 0.001, 15
     parts = [Part("cylinder", (r, t), (0, 0, h - t / 2)),
              *ring_of_boxes(n, r - 0.0006, (0.0006, (r - 0.0006) * math.tan(math.pi / n) * 1.05, h / 2), z=h / 2,
-                    tilt=math.radians(8))]
+                            tilt=math.radians(8))]
     parts, dims = assemble(parts)
     kind, rgba = _metal(rng, ("steel", "aluminium", "brass"))
     return make_spec(split, "crown_cap", seed, kind, parts, dims, solid_mass(math.pi * r * r * t * 2, 7800), rgba,
-                 friction=0.5, upright_prob=0.6)
+                     friction=0.5, upright_prob=0.6)
 
 
 def metal_can(split, seed, rng):
     """Aluminium drink can (standard, slim or tall): 52-68 mm across, 95-170 mm high (lies 40%)."""
     r, h = pick(rng, ((0.033, rng.uniform(0.095, 0.125)), (0.0265, rng.uniform(0.12, 0.145)),
-                       (0.033, rng.uniform(0.15, 0.17))))
+                      (0.033, rng.uniform(0.15, 0.17))))
     r += rng.uniform(-0.001, 0.001)
     e = 0.006
     parts, dims = assemble([Part("cylinder", (r * 0.88, e), (0, 0, e / 2)),
-                             Part("cylinder", (r, h - 2 * e), (0, 0, h / 2)),
-                             Part("cylinder", (r * 0.85, e), (0, 0, h - e / 2))])
+                            Part("cylinder", (r, h - 2 * e), (0, 0, h / 2)),
+                            Part("cylinder", (r * 0.85, e), (0, 0, h - e / 2))])
     return make_spec(split, "metal_can", seed, "aluminium", parts, dims, shell_mass(r, h, 0.0005, 2700),
-                 metal_rgba(rng, "aluminium"), friction=0.5, upright_prob=0.6)
+                     metal_rgba(rng, "aluminium"), friction=0.5, upright_prob=0.6)
 
 
 def nut(split, seed, rng):
@@ -199,7 +199,7 @@ def nut(split, seed, rng):
     kind, rgba = _metal(rng, ("steel", "steel", "brass"))
     area = 2 * math.sqrt(3) * (s / 2) ** 2 - math.pi * rh * rh
     return make_spec(split, "nut", seed, kind, parts, dims, solid_mass(area * h, 7850), rgba, friction=0.5,
-                 upright_prob=0.85)
+                     upright_prob=0.85)
 
 
 def screw(split, seed, rng):
@@ -208,8 +208,8 @@ def screw(split, seed, rng):
     r, ln = rng.uniform(0.0015, 0.003), rng.uniform(0.012, 0.036)
     rh, th = r * rng.uniform(2.0, 2.6), rng.uniform(0.0015, 0.003)
     parts, dims = assemble(lay_along_x([Part("cylinder", (r, ln), (0, 0, ln / 2)),
-                                    Part("cylinder", (rh, th), (0, 0, ln + th / 2))]))
+                                        Part("cylinder", (rh, th), (0, 0, ln + th / 2))]))
     mat = pick(rng, ("steel", "steel", "brass", "plastic"))
     rgba = vivid(rng) if mat == "plastic" else metal_rgba(rng, mat)
     return make_spec(split, "screw", seed, mat, parts, dims, solid_mass(parts_volume(parts), 7850 if mat != "plastic" else 1150),
-                 rgba, friction=0.6)
+                     rgba, friction=0.6)

@@ -22,7 +22,7 @@ def glass(split, seed, rng):
     parts = (Part("cylinder", (r * taper, h / 2), (0, 0, -h / 4)), Part("cylinder", (r, h / 2), (0, 0, h / 4)))
     mat = "glass" if rng.uniform() < 0.6 else "clear_plastic"
     return make_spec(split, "glass", seed, mat, parts, (2 * r, 2 * r, h), solid_mass(math.pi * r * r * h, 180),
-                 glass_rgba(rng), friction=0.6, upright_prob=0.75)
+                     glass_rgba(rng), friction=0.6, upright_prob=0.75)
 
 
 def bottle(split, seed, rng):
@@ -35,7 +35,7 @@ def bottle(split, seed, rng):
              Part("cylinder", (rn, hn), (0, 0, h / 2 - hn / 2)))
     mat = "clear_plastic" if rng.uniform() < 0.6 else "glass"
     return make_spec(split, "bottle", seed, mat, parts, (2 * r, 2 * r, h), solid_mass(math.pi * r * r * hb, 120),
-                 glass_rgba(rng), friction=0.6, upright_prob=0.5)
+                     glass_rgba(rng), friction=0.6, upright_prob=0.5)
 
 
 def jar(split, seed, rng):
@@ -44,7 +44,7 @@ def jar(split, seed, rng):
     hl = rng.uniform(0.008, 0.014)
     parts = (Part("cylinder", (r, h - hl), (0, 0, -hl / 2)), Part("cylinder", (r * 1.02, hl), (0, 0, h / 2 - hl / 2)))
     return make_spec(split, "jar", seed, "glass", parts, (2.04 * r, 2.04 * r, h), solid_mass(math.pi * r * r * h, 250),
-                 glass_rgba(rng), friction=0.6, upright_prob=0.85)
+                     glass_rgba(rng), friction=0.6, upright_prob=0.85)
 
 
 def card_cover(split, seed, rng):
@@ -52,7 +52,7 @@ def card_cover(split, seed, rng):
     lz = rng.uniform(0.002, 0.006)
     parts = (Part("box", (lx / 2, ly / 2, lz / 2)),)
     return make_spec(split, "card_cover", seed, "clear_plastic", parts, (lx, ly, lz), solid_mass(lx * ly * lz, 1100),
-                 glass_rgba(rng), friction=0.5)
+                     glass_rgba(rng), friction=0.5)
 
 
 def pen_holder(split, seed, rng):
@@ -64,7 +64,7 @@ def pen_holder(split, seed, rng):
     for sx, sy, hx, hy in ((1, 0, t / 2, a / 2), (-1, 0, t / 2, a / 2), (0, 1, a / 2, t / 2), (0, -1, a / 2, t / 2)):
         parts.append(Part("box", (hx, hy, h / 2), (sx * (a / 2 - t / 2), sy * (a / 2 - t / 2), 0)))
     return make_spec(split, "pen_holder", seed, "glass", parts, (a, a, h), solid_mass(4 * a * h * t, 2500),
-                 glass_rgba(rng), friction=0.6, upright_prob=0.8, extra_categories=("specular",))
+                     glass_rgba(rng), friction=0.6, upright_prob=0.8, extra_categories=("specular",))
 
 
 def tube(split, seed, rng):
@@ -81,7 +81,7 @@ def tube(split, seed, rng):
     parts, dims = assemble(lay_along_x(parts) if lying else parts)
     mat = pick(rng, ("glass", "clear_plastic"))
     return make_spec(split, "tube", seed, mat, parts, dims, shell_mass(r, h, 0.0008, 2500), glass_rgba(rng),
-                 friction=0.6, upright_prob=1.0 if lying else 0.8)
+                     friction=0.6, upright_prob=1.0 if lying else 0.8)
 
 
 def lid(split, seed, rng):
@@ -95,8 +95,8 @@ def lid(split, seed, rng):
              *ring_of_boxes(n, rc, (tw / 2, rc * math.tan(math.pi / n) * 1.05, hr / 2), z=hr / 2)]
     parts, dims = assemble(parts)
     return make_spec(split, "lid", seed, "clear_plastic", parts, dims,
-                 solid_mass(math.pi * r * r * t + 2 * math.pi * r * hr * tw, 1200), glass_rgba(rng), friction=0.6,
-                 upright_prob=0.8)
+                     solid_mass(math.pi * r * r * t + 2 * math.pi * r * hr * tw, 1200), glass_rgba(rng), friction=0.6,
+                     upright_prob=0.8)
 
 
 def _bottle_parts(r, hb, neck_r, neck_h, shoulder_h):
@@ -115,7 +115,7 @@ def tinted_bottle(split, seed, rng):
     base = pick(rng, ((0.55, 0.32, 0.08), (0.15, 0.45, 0.20), (0.15, 0.30, 0.60), (0.35, 0.22, 0.10)))
     rgba = tint(rng, base, 0.05, alpha=float(rng.uniform(0.45, 0.7)))
     return make_spec(split, "tinted_bottle", seed, "glass", parts, dims, shell_mass(r, hb, 0.0015, 2500), rgba,
-                 friction=0.6, upright_prob=0.6)
+                     friction=0.6, upright_prob=0.6)
 
 
 def tall_bottle(split, seed, rng):
@@ -125,7 +125,7 @@ def tall_bottle(split, seed, rng):
     hs, hn = rng.uniform(0.02, 0.035), rng.uniform(0.018, 0.025)
     parts, dims = assemble(_bottle_parts(r, h - hs - hn, rng.uniform(0.012, 0.015), hn, hs))
     return make_spec(split, "tall_bottle", seed, "clear_plastic", parts, dims, shell_mass(r, h, 0.0005, 1380),
-                 glass_rgba(rng), friction=0.6, upright_prob=0.5)
+                     glass_rgba(rng), friction=0.6, upright_prob=0.5)
 
 
 def stem_glass(split, seed, rng):
@@ -139,7 +139,7 @@ def stem_glass(split, seed, rng):
     parts, dims = assemble(parts)
     mass = shell_mass(rb, hb, 0.0012, 2500) + solid_mass(math.pi * (rf * rf * tf + rs * rs * hs), 2500)
     return make_spec(split, "stem_glass", seed, "glass", parts, dims, mass, glass_rgba(rng), friction=0.6,
-                 upright_prob=0.6)
+                     upright_prob=0.6)
 
 
 def clear_box(split, seed, rng):
@@ -148,4 +148,4 @@ def clear_box(split, seed, rng):
     parts = (Part("box", (lx / 2, ly / 2, lz / 2)),)
     shell = 2 * (lx * ly + lx * lz + ly * lz) * 0.001
     return make_spec(split, "clear_box", seed, "clear_plastic", parts, (lx, ly, lz), solid_mass(shell, 1200),
-                 glass_rgba(rng), friction=0.6, upright_prob=0.7)
+                     glass_rgba(rng), friction=0.6, upright_prob=0.7)
