@@ -9,7 +9,8 @@ pixel `PinholeCamera.world_to_pixel` gives (pixel centres at integer coordinates
 
 `capture()` renders once with TinyRenderer (RGB, depth buffer, segmentation), converts the
 depth buffer to metric depth along the optical axis (`depth_ideal`), applies the fuzzy-depth
-sensor model (`fsg.sim.sensor`) and composites the RGB of transparent / specular materials.
+sensor model (`fsg.sim.sensor`) and composites the RGB of transparent / specular materials
+(`fsg.sim.rgb_compositing`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import pybullet as pb
 
 from ..geometry import CameraIntrinsics, D435_640x480, PinholeCamera, TablePlane
 from .objects import ObjectSpec, Part
-from .sensor import SensorConfig, composite_rgb, fuzzy_depth, table_texture
+from .rgb_compositing import composite_rgb, table_texture
+from .sensor import SensorConfig, fuzzy_depth
 from .world_plane import plane_world_to_camera
 
 WORKSPACE_HALF = 0.15

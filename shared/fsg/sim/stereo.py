@@ -29,7 +29,7 @@ import numpy as np
 
 from ..geometry import CameraIntrinsics
 from .objects import optical_class
-from .sensor import surface_normals
+from .sensor_fields import surface_normals
 
 
 @dataclass(frozen=True)

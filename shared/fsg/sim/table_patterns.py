@@ -19,6 +19,8 @@ import colorsys
 import cv2
 import numpy as np
 
+from .sensor_fields import smooth_noise
+
 #: pattern name -> weight of its draw in the randomised world ("plain" keeps today's tables).
 TABLE_PATTERNS = {"plain": 3.0, "streaks": 1.0, "grid": 1.0, "stripes": 1.0, "dots": 1.0, "blotches": 1.0,
                   "speckle": 1.0, "decals": 2.0}
@@ -57,8 +59,6 @@ def _rotated_coords(h: int, w: int, rng: np.random.Generator) -> tuple[np.ndarra
 
 def _mask(h: int, w: int, pattern: str, rng: np.random.Generator) -> np.ndarray:
     """Where the pattern's second colour goes (float 0..1, anti-aliased where it matters)."""
-    from .sensor import smooth_noise
-
     if pattern == "grid":
         u, v = _rotated_coords(h, w, rng)
         step, lw = rng.uniform(15, 80), rng.uniform(0.8, 3.0)
