@@ -235,8 +235,8 @@ def test_only_an_ideal_sensor_method_keeps_its_sensor():
 def test_grasp_bench_random_world_same_draw_for_every_method(cell, tmp_path):
     """`--world random`: each trial's draw comes from its seed, is recorded, and is the same for every
     method; the world is back at the layout afterwards."""
+    from fsg.sim.layout import default_camera
     from fsg.sim.objects import object_library
-    from fsg.sim.scene import default_camera
     from fsg_tools.bench.trials import make_trials
 
     data = grasp_bench.run(["fsg", "ggcnn2-depth"], trials_per_object=1, seed=2, objects=["box"],

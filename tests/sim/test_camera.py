@@ -3,8 +3,9 @@
 import numpy as np
 import pybullet as pb
 from fsg.geometry import D435_640x480
+from fsg.sim.layout import default_camera
 from fsg.sim.objects import ObjectSpec, Part
-from fsg.sim.scene import SimWorld, default_camera
+from fsg.sim.scene import SimWorld
 
 
 def _marker(size=0.01, h=0.02):

@@ -3,118 +3,38 @@
 World frame (README "Conventions", docs/sim.md): z up, metres, table top z = 0 (a 1.4 x 1.0 m slab), basket centred at
 (0, 0.40, 0) (inner 0.20 x 0.20 m, walls 0.08 m), objects dropped in |x|, |y| <= 0.15 m.
 Camera: at (0, 0, 1.0) looking straight down (optical x = world +x, optical y = world -y,
-optical z = world -z), 640 x 480 with `fsg.geometry.D435_640x480` intrinsics. The OpenGL
-projection is built from the pinhole intrinsics so that a world point projects to exactly the
-pixel `PinholeCamera.world_to_pixel` gives (pixel centres at integer coordinates).
+optical z = world -z), 640 x 480 with `fsg.geometry.D435_640x480` intrinsics (fsg.sim.layout).
+The OpenGL projection is built from the pinhole intrinsics so that a world point projects to
+exactly the pixel `PinholeCamera.world_to_pixel` gives (fsg.sim.gl_camera).
 
 `capture()` renders once with TinyRenderer (RGB, depth buffer, segmentation), converts the
 depth buffer to metric depth along the optical axis (`depth_ideal`), applies the fuzzy-depth
 sensor model (`fsg.sim.sensor`) and composites the RGB of transparent / specular materials
-(`fsg.sim.rgb_compositing`).
+(`fsg.sim.rgb_compositing`); the frame is a `SimFrame` (fsg.sim.sim_frame).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet as pb
 
-from ..geometry import CameraIntrinsics, D435_640x480, PinholeCamera, TablePlane
-from .objects import ObjectSpec, Part
+from ..geometry import PinholeCamera, TablePlane
+from .bodies import build_basket, build_table, object_shapes
+from .gl_camera import depth_buffer_to_metres, projection_matrix, view_matrix
+from .layout import BASKET_CENTER, BASKET_INNER, BASKET_WALL_H, WORKSPACE_HALF, default_camera
+from .objects import ObjectSpec
 from .rgb_compositing import composite_rgb, table_texture
 from .sensor import SensorConfig, fuzzy_depth
-from .world_plane import plane_world_to_camera
+from .sim_frame import SimFrame, VisibleObject
+from .world_plane import plane_world_to_camera, table_height_image
 
-WORKSPACE_HALF = 0.15
-TABLE_HALF = (0.70, 0.50, 0.025)
-BASKET_CENTER = (0.0, 0.40, 0.0)
-BASKET_INNER = 0.20
-BASKET_WALL_H = 0.08
-BASKET_WALL_T = 0.01
-CAMERA_POS = (0.0, 0.0, 1.0)
-NEAR, FAR = 0.05, 3.0
 SENSORS = ("fuzzy", "ideal", "stereo")
 #: What `SimWorld.apply_draw` changes and `apply_draw(None)` gives back.
 _DRAWN_STATE = ("camera", "light", "sensor", "sensor_config", "stereo_config", "table_rgb", "table_kind",
                 "table_pattern")
 DEFAULT_LIGHT = {"direction": (0.3, 0.2, 1.0), "ambient": 0.55, "diffuse": 0.45, "specular": 0.05, "shadow": 0}
-
-
-def default_camera(height: float = CAMERA_POS[2], intrinsics: CameraIntrinsics = D435_640x480) -> PinholeCamera:
-    """The overhead camera of the layout: p_world = T @ p_camera."""
-    T = np.eye(4)
-    T[:3, :3] = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # columns: camera axes in world
-    T[:3, 3] = (CAMERA_POS[0], CAMERA_POS[1], height)
-    return PinholeCamera(intrinsics, T)
-
-
-def projection_matrix(k: CameraIntrinsics, near: float = NEAR, far: float = FAR) -> np.ndarray:
-    """OpenGL projection (row-major 4x4) equivalent to the pinhole intrinsics (pixel centres at ints).
-
-    The principal-point terms are calibrated against TinyRenderer's rasteriser (it samples
-    columns at integer x and flips rows with a one-pixel offset): with them, the centroid of a
-    rendered patch matches `PinholeCamera.world_to_pixel` to < 0.05 px on average
-    (tests/sim/test_camera.py).
-    """
-    W, H = float(k.width), float(k.height)
-    return np.array([
-        [2 * k.fx / W, 0.0, 1.0 - 2 * k.cx / W, 0.0],
-        [0.0, 2 * k.fy / H, (2 * k.cy + 2) / H - 1.0, 0.0],
-        [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
-        [0.0, 0.0, -1.0, 0.0],
-    ])
-
-
-def view_matrix(camera: PinholeCamera) -> np.ndarray:
-    """OpenGL view matrix (row-major 4x4): world -> GL camera (x right, y up, looking along -z)."""
-    T_gl = camera.T_world_camera @ np.diag([1.0, -1.0, -1.0, 1.0])
-    return np.linalg.inv(T_gl)
-
-
-def depth_buffer_to_metres(buf: np.ndarray, near: float = NEAR, far: float = FAR) -> np.ndarray:
-    """OpenGL depth buffer (0..1) -> depth along the optical axis (metres), float32."""
-    b = np.asarray(buf, dtype=np.float64)
-    return (far * near / (far - (far - near) * b)).astype(np.float32)
-
-
-@dataclass
-class VisibleObject:
-    """An object in a captured frame: body id, its spec, its pixel count and true max height (m)."""
-
-    body_id: int
-    spec: ObjectSpec
-    pixels: int
-    max_height_m: float
-
-    @property
-    def categories(self) -> frozenset:
-        return self.spec.categories
-
-
-@dataclass
-class SimFrame:
-    """One capture. rgb (H, W, 3) uint8; depth (H, W) float32 metres along the optical axis, the
-    fuzzy sensor output (0 = invalid); depth_ideal (H, W) float32 true depth; seg (H, W) int32
-    body id per pixel (-1 background, the table / basket ids are in `static_ids`); camera with
-    T_world_camera; table_plane in the camera frame; objects: the visible objects."""
-
-    rgb: np.ndarray
-    depth: np.ndarray
-    depth_ideal: np.ndarray
-    seg: np.ndarray
-    camera: PinholeCamera
-    table_plane: TablePlane
-    objects: list[VisibleObject] = field(default_factory=list)
-    static_ids: tuple[int, ...] = ()
-    sensor: str = "fuzzy"
-
-    def object(self, body_id: int) -> VisibleObject:
-        for o in self.objects:
-            if o.body_id == body_id:
-                return o
-        raise KeyError(f"body {body_id} is not visible in this frame")
 
 
 def check_substeps(n, name: str = "substeps") -> int:
@@ -151,8 +71,8 @@ class SimWorld:
         self._view = view_matrix(self.camera).T.flatten().tolist()
         self._specs: dict[int, ObjectSpec] = {}
         self._shape_cache: dict[tuple, tuple[int, int]] = {}
-        self.table_id = self._build_table()
-        self.basket_id = self._build_basket()
+        self.table_id = build_table(self.client)
+        self.basket_id = build_basket(self.client)
         self.table_rgb = np.array([0.55, 0.45, 0.35])
         self.table_kind: str | None = None
         self.table_pattern: str | None = None  # fsg.sim.table_patterns name (randomised world only)
@@ -209,8 +129,8 @@ class SimWorld:
         self._physics()
         self._specs.clear()
         self._shape_cache.clear()
-        self.table_id = self._build_table()
-        self.basket_id = self._build_basket()
+        self.table_id = build_table(self.client)
+        self.basket_id = build_basket(self.client)
 
     def _physics(self) -> None:
         pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
@@ -227,31 +147,6 @@ class SimWorld:
         self._substeps = check_substeps(n)
         self._physics()
 
-    # ------------------------------------------------------------------ static bodies
-    def _build_table(self) -> int:
-        c = self.client
-        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF, physicsClientId=c)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=TABLE_HALF, rgbaColor=(0.6, 0.5, 0.4, 1),
-                                   physicsClientId=c)
-        b = pb.createMultiBody(0, col, vis, basePosition=(0, 0, -TABLE_HALF[2]), physicsClientId=c)
-        pb.changeDynamics(b, -1, lateralFriction=0.8, physicsClientId=c)
-        return b
-
-    def _build_basket(self) -> int:
-        c = self.client
-        a, h, t = BASKET_INNER / 2, BASKET_WALL_H, BASKET_WALL_T
-        half = [(a + t, a + t, 0.002)]
-        pos = [(0, 0, 0.002)]
-        for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            half.append((t / 2, a + t, h / 2) if sx else (a + t, t / 2, h / 2))
-            pos.append((sx * (a + t / 2), sy * (a + t / 2), h / 2))
-        n = len(half)
-        col = pb.createCollisionShapeArray([pb.GEOM_BOX] * n, halfExtents=half, collisionFramePositions=pos,
-                                           physicsClientId=c)
-        vis = pb.createVisualShapeArray([pb.GEOM_BOX] * n, halfExtents=half, visualFramePositions=pos,
-                                        rgbaColors=[(0.25, 0.35, 0.6, 1)] * n, physicsClientId=c)
-        return pb.createMultiBody(0, col, vis, basePosition=BASKET_CENTER, physicsClientId=c)
-
     def new_table_appearance(self, rng: np.random.Generator | None = None) -> None:
         """Random table colour (wood / grey / white-ish) and texture for the next captures."""
         rng = self.rng if rng is None else rng
@@ -264,34 +159,11 @@ class SimWorld:
 
     # ------------------------------------------------------------------ objects
     def _shapes(self, spec: ObjectSpec) -> tuple[int, int]:
+        """(collision, visual) shape ids of `spec`, built once per shape in this client."""
         key = (spec.shape_id, spec.parts)
-        if key in self._shape_cache:
-            return self._shape_cache[key]
-        c = self.client
-        kw_c = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[], fileNames=[], meshScales=[],
-                    collisionFramePositions=[], collisionFrameOrientations=[])
-        kw_v = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[], fileNames=[], meshScales=[],
-                    visualFramePositions=[], visualFrameOrientations=[], rgbaColors=[])
-        for p in spec.parts:
-            st, he, r, ln, fn, ms = _part_args(p)
-            for kw in (kw_c, kw_v):
-                kw["shapeTypes"].append(st)
-                kw["halfExtents"].append(he)
-                kw["radii"].append(r)
-                kw["lengths"].append(ln)
-                kw["fileNames"].append(fn)
-                kw["meshScales"].append(ms)
-            kw_c["collisionFramePositions"].append(p.pos)
-            kw_c["collisionFrameOrientations"].append(p.quat)
-            kw_v["visualFramePositions"].append(p.pos)
-            kw_v["visualFrameOrientations"].append(p.quat)
-            kw_v["rgbaColors"].append((*spec.rgba[:3], 1.0))
-        col = pb.createCollisionShapeArray(physicsClientId=c, **kw_c)
-        vis = pb.createVisualShapeArray(physicsClientId=c, **kw_v)
-        if col < 0 or vis < 0:
-            raise RuntimeError(f"pybullet could not build the shapes of {spec.shape_id}")
-        self._shape_cache[key] = (col, vis)
-        return col, vis
+        if key not in self._shape_cache:
+            self._shape_cache[key] = object_shapes(self.client, spec)
+        return self._shape_cache[key]
 
     def add_object(self, spec: ObjectSpec, position, orientation=(0, 0, 0, 1)) -> int:
         """Create the body of `spec` at a world pose (position m, quaternion xyzw); returns its id."""
@@ -497,21 +369,3 @@ class SimWorld:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def table_height_image(camera: PinholeCamera, depth: np.ndarray) -> np.ndarray:
-    """Height (m, float32) above the world plane z = 0 of each pixel's point at `depth` (m)."""
-    vv, uu = np.mgrid[0:depth.shape[0], 0:depth.shape[1]]
-    return plane_world_to_camera(camera).height_of(camera.deproject(uu, vv, depth)).astype(np.float32)
-
-
-def _part_args(p: Part):
-    if p.kind == "box":
-        return pb.GEOM_BOX, list(p.size), 0.0, 0.0, "", [1, 1, 1]
-    if p.kind == "cylinder":
-        return pb.GEOM_CYLINDER, [0, 0, 0], float(p.size[0]), float(p.size[1]), "", [1, 1, 1]
-    if p.kind == "sphere":
-        return pb.GEOM_SPHERE, [0, 0, 0], float(p.size[0]), 0.0, "", [1, 1, 1]
-    if p.kind == "mesh":
-        return pb.GEOM_MESH, [0, 0, 0], 0.0, 0.0, p.mesh, list(p.size)
-    raise ValueError(f"unknown part kind {p.kind!r}")
