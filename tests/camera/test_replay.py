@@ -122,7 +122,7 @@ def test_empty_or_missing_directory(tmp_path):
 
 
 def test_export_from_generated_data(generated_data, tmp_path):
-    from fsg.sim.dataset import load_dataset
+    from fsg.sim.dataset_reader import load_dataset
     out = tmp_path / "rep"
     assert export_dataset(generated_data, out, fps=4) == 2
     frames = list_frames(out)

@@ -20,7 +20,7 @@ def test_replayed_frames_get_grasps_from_the_service(generated_data, tmp_path):
     from fsg.camera.replay import ReplaySource, export_dataset
     from fsg.geometry import PinholeCamera, TablePlane
     from fsg.grasp_client import GraspClient
-    from fsg.sim.dataset import load_dataset
+    from fsg.sim.dataset_reader import load_dataset
     from fsg_executor.client import ExecutorClient
     from fsg_inference.app import create_app
     from fsg_inference.server_thread import ServerThread

@@ -5,7 +5,9 @@ import json
 import numpy as np
 import pytest
 from fsg.cli import main
-from fsg.sim.dataset import SCENE_FIELDS, DatasetError, generate, load_dataset, scene_camera
+from fsg.sim.dataset import generate
+from fsg.sim.dataset_files import DatasetError
+from fsg.sim.dataset_reader import SCENE_FIELDS, load_dataset, scene_camera
 
 
 def test_reader_fields_and_shapes(tiny_dataset):

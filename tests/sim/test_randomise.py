@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from fsg.sim.dataset import generate_scene, scene_camera, scene_rng, scene_table_plane
+from fsg.sim.dataset_reader import scene_camera, scene_table_plane
+from fsg.sim.dataset_scene import generate_scene, scene_rng
 from fsg.sim.objects import object_library
 from fsg.sim.randomise import CAMERA_PRESETS, OOD_TABLE_KINDS, TABLE_KINDS, WorldDraw, draw_world, fixed_draw
 from fsg.sim.scene import SimWorld
@@ -84,7 +85,8 @@ def test_the_recorded_geometry_rebuilds_the_camera(world):
 
 
 def test_generate_refuses_inconsistent_world_options(tmp_path):
-    from fsg.sim.dataset import DatasetError, generate
+    from fsg.sim.dataset import generate
+    from fsg.sim.dataset_files import DatasetError
 
     with pytest.raises(DatasetError, match="--world random"):
         generate(tmp_path / "a", 1, sensor="mix")  # the mix is drawn per scene of the random world

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from fsg.sim.dataset import scene_rng
+from fsg.sim.dataset_scene import scene_rng
 from fsg.sim.randomise import OOD_TABLE_KINDS, WorldDraw, draw_world
 from fsg.sim.rgb_compositing import table_texture
 from fsg.sim.table_patterns import TABLE_PATTERNS, apply_pattern, random_colour

@@ -236,7 +236,8 @@ def export_dataset(data_dir, out_dir, limit: int | None = None, fps: float = DEF
     `out_dir/<i:06d>/`, stamped i / fps seconds apart; depth is the scene's sensor depth
     (`depth_key="depth_ideal"`: the true depth) in uint16 units of `depth_scale` metres.
     Returns the number of frames written."""
-    from ..sim.dataset import DatasetError, load_dataset
+    from ..sim.dataset_files import DatasetError
+    from ..sim.dataset_reader import load_dataset
 
     if not (math.isfinite(fps) and fps > 0):
         raise CameraInputError(f"fps must be > 0, got {fps}")

@@ -17,7 +17,8 @@ import sys
 
 
 def _generate(args) -> int:
-    from .dataset import DatasetError, generate
+    from .dataset import generate
+    from .dataset_files import DatasetError
 
     try:
         overrides = {k: v for k, v in (("height_m", args.camera_height), ("tilt_deg", args.tilt),
@@ -37,7 +38,7 @@ def _generate(args) -> int:
 
 
 def _preview(args) -> int:
-    from .dataset import DatasetError
+    from .dataset_files import DatasetError
     from .preview import contact_sheet
 
     try:
@@ -50,7 +51,7 @@ def _preview(args) -> int:
 
 
 def _stats(args) -> int:
-    from .dataset import DatasetError
+    from .dataset_files import DatasetError
     from .stats import dataset_stats, format_stats
 
     try:

@@ -51,7 +51,8 @@ def scene_row(scene: dict, crop=CROP) -> np.ndarray:
 
 def contact_sheet(path, out, n_scenes: int = 8, start: int = 0) -> str:
     """Write a PNG of `n_scenes` scenes from `start` of the dataset at `path`; returns its path."""
-    from .dataset import DatasetError, load_dataset
+    from .dataset_files import DatasetError
+    from .dataset_reader import load_dataset
 
     ds = load_dataset(path)
     if not 0 <= start < len(ds):

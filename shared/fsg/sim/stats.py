@@ -89,7 +89,7 @@ def dataset_stats(path, max_scenes: int | None = None) -> dict:
     """Statistics (dict keyed by class, plus "_meta") of a dataset directory."""
     from tqdm import tqdm
 
-    from .dataset import load_dataset
+    from .dataset_reader import load_dataset
 
     ds = load_dataset(path)
     sigma = float(ds.manifest.get("sensor_config", {}).get("sigma_1m", 0.0015) or 0.0015)  # fuzzy default

@@ -51,7 +51,7 @@ log = logging.getLogger(__name__)
 
 def iter_synthetic(data_dir: str | Path, limit: int | None = None,
                    resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> Iterator[GraspSample]:
-    """Samples of a dataset written by `fsg data generate` (read with fsg.sim.dataset) in the
+    """Samples of a dataset written by `fsg data generate` (read with fsg.sim.dataset_reader) in the
     metric view at resolution_m (m/px; None: the plain centred crop)."""
     from . import sim_samples
 
@@ -199,7 +199,7 @@ def load_samples(data_dir: str | Path, fmt: str = "auto", limit: int | None = No
     total = limit
     if total is None and detect_format(data_dir) == "synthetic" and fmt in ("auto", "synthetic"):
         try:
-            from fsg.sim.dataset import load_dataset
+            from fsg.sim.dataset_reader import load_dataset
 
             total = len(load_dataset(data_dir))
         except Exception:  # noqa: BLE001 - only the progress bar total

@@ -1,4 +1,4 @@
-"""fsg.sim.dataset scenes -> GraspSample in the network view of the scene's camera.
+"""fsg.sim.dataset_reader scenes -> GraspSample in the network view of the scene's camera.
 
 The view (fsg.view.network_view) is the metric, rectified one at `resolution_m` m/px centred on
 the image centre (the camera aims at the workspace), or with resolution_m=None the plain centred
@@ -27,7 +27,7 @@ def scene_to_sample(scene: dict, resolution_m: float | None = DEFAULT_GROUND_RES
     by_index = {int(o["index"]): o for o in objs}
     gobj = [int(i) for i in np.asarray(scene["grasp_object"]).ravel()]
     cats = [tuple(by_index[i]["categories"]) if i in by_index else () for i in gobj]
-    from fsg.sim.dataset import scene_camera, scene_table_plane
+    from fsg.sim.dataset_reader import scene_camera, scene_table_plane
 
     # the random world draws cameras whose view fits the image for the true plane; the recorded
     # plane (with its fit error) may move it a pixel or two past the border (network_view's margin)
@@ -43,7 +43,7 @@ def scene_to_sample(scene: dict, resolution_m: float | None = DEFAULT_GROUND_RES
 
 def iter_samples(data_dir: str | Path, limit: int | None = None,
                  resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> Iterator[GraspSample]:
-    from fsg.sim.dataset import load_dataset
+    from fsg.sim.dataset_reader import load_dataset
 
     ds = load_dataset(data_dir)
     n = len(ds) if limit is None else min(limit, len(ds))
