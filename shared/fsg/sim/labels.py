@@ -92,99 +92,145 @@ def _window_reduce(a: np.ndarray, half: int, fn) -> np.ndarray:
         return fn(w, axis=-1)
 
 
+@dataclass(frozen=True)
+class _HandPx:
+    """The hand at the object's depth, in pixels: widest opening, free margin each side, fingertip
+    footprint along the closing line, jaw size and half of it (rows of the jaw band)."""
+
+    max_open: float
+    margin: float
+    fthick: float
+    jaw: float
+    half_jaw: int
+
+
+def _hand_px(cfg: LabelConfig, k, z_obj: float) -> _HandPx:
+    """The hand of `cfg` (metres) seen at depth z_obj (m) through intrinsics k (mean focal length)."""
+    f = 0.5 * (k.fx + k.fy)
+    px_per_m = f / z_obj
+    jaw = max(3.0, cfg.jaw_m * px_per_m)
+    return _HandPx(cfg.max_open_m * px_per_m, cfg.finger_margin_m * px_per_m, cfg.finger_thickness_m * px_per_m,
+                   jaw, max(1, int(round(jaw / 2))))
+
+
 def object_grasps(body_id: int, seg: np.ndarray, height: np.ndarray, depth: np.ndarray,
                   camera: PinholeCamera, cfg: LabelConfig | None = None) -> GraspLabels:
     """Labels of one object; height: true height map (m); depth: true depth (m)."""
     cfg = cfg or LabelConfig()
-    k = camera.intrinsics
-    H, W = seg.shape
     mask = seg == body_id
     if int(mask.sum()) < cfg.min_object_pixels:
         return GraspLabels.empty()
     ys, xs = np.nonzero(mask)
-    z_obj = float(np.median(depth[ys, xs]))
-    f = 0.5 * (k.fx + k.fy)
-    px_per_m = f / z_obj
-    max_open = cfg.max_open_m * px_per_m
-    margin = cfg.finger_margin_m * px_per_m
-    fthick = cfg.finger_thickness_m * px_per_m
-    jaw = max(3.0, cfg.jaw_m * px_per_m)
-    half_jaw = max(1, int(round(jaw / 2)))
-    cx, cy = float(xs.mean()), float(ys.mean())
+    hand = _hand_px(cfg, camera.intrinsics, float(np.median(depth[ys, xs])))
+    centre = float(xs.mean()), float(ys.mean())
     extent = float(np.hypot(xs.max() - xs.min(), ys.max() - ys.min()))
-    R = int(math.ceil(extent / 2 + margin + fthick + jaw + 4))
+    R = int(math.ceil(extent / 2 + hand.margin + hand.fthick + hand.jaw + 4))
     grid = np.arange(-R, R + 1, dtype=np.float32)
-    X, Y = np.meshgrid(grid, grid)  # rows: jaw offset Y, columns: position X along the closing line
+    XY = np.meshgrid(grid, grid)  # rows: jaw offset Y, columns: position X along the closing line
     # obstacles: other objects standing higher than `obstacle_min_height_m` (soft fingertips slide
     # over a sheet or a card lying under the object)
     other = (seg >= 0) & ~mask & (height > cfg.obstacle_min_height_m)
-    out = {"rects": [], "centres": [], "angles": [], "widths": [], "heights": []}
+    found = []
     for ai in range(cfg.n_angles):
         theta = -math.pi / 2 + math.pi * (ai + 1) / cfg.n_angles  # (-pi/2, pi/2]
-        u = np.array([math.cos(theta), -math.sin(theta)], np.float32)
-        v = np.array([math.sin(theta), math.cos(theta)], np.float32)
-        mapx = (cx + X * u[0] + Y * v[0]).astype(np.float32)
-        mapy = (cy + X * u[1] + Y * v[1]).astype(np.float32)
-        m = cv2.remap(mask.astype(np.uint8), mapx, mapy, cv2.INTER_NEAREST, borderValue=0).astype(bool)
-        ob = cv2.remap(other.astype(np.uint8), mapx, mapy, cv2.INTER_NEAREST, borderValue=0).astype(np.float64)
-        hm = cv2.remap(height.astype(np.float32), mapx, mapy, cv2.INTER_NEAREST, borderValue=0)
-        hm = np.where(m, hm, 0.0)
-        has = m.any(axis=1)
-        n = m.shape[1]
-        first = np.where(has, m.argmax(axis=1), np.nan).astype(np.float64)
-        last = np.where(has, n - 1 - m[:, ::-1].argmax(axis=1), np.nan).astype(np.float64)
-        lo = _window_reduce(first, half_jaw, np.nanmin)
-        hi = _window_reduce(last, half_jaw, np.nanmax)
-        hmax = _window_reduce(hm.max(axis=1).astype(np.float64), half_jaw, np.nanmax)
-        width = (hi - lo + 1) + 2 * margin
-        # antipodal: silhouette slope at both contacts within the friction cone (smoothed over 2 rows)
-        sl = np.abs(np.gradient(np.nan_to_num(first, nan=1e6), axis=0))
-        sr = np.abs(np.gradient(np.nan_to_num(last, nan=1e6), axis=0))
-        tan_c = math.tan(math.radians(cfg.cone_deg))
-        anti = (sl <= tan_c * 1.0 + 0.5) & (sr <= tan_c * 1.0 + 0.5)
-        rows = np.arange(0, len(grid), max(1, cfg.row_stride_px))
-        ok = has[rows] & anti[rows] & np.isfinite(width[rows]) & (width[rows] <= max_open)
-        if not ok.any():
+        found += _grasps_at_angle(theta, centre, grid, XY, mask, other, height, hand, cfg, seg.shape)
+    return _labels(found, hand.jaw, body_id, cfg)
+
+
+def _grasps_at_angle(theta: float, centre, grid: np.ndarray, XY, mask: np.ndarray, other: np.ndarray,
+                     height: np.ndarray, hand: _HandPx, cfg: LabelConfig, shape) -> list[tuple]:
+    """The kept grasps of closing angle theta (rad): (rect (4, 2) px, centre (x, y) px, theta,
+    width px, height m), one per sampled jaw offset that passes width, antipodal, clearance and
+    image checks."""
+    u, v, m, ob, hm = _resample(theta, centre, XY, mask, other, height)
+    has, lo, hi, hmax, width, anti = _jaw_band_profile(m, hm, hand, cfg)
+    rows = np.arange(0, len(grid), max(1, cfg.row_stride_px))
+    ok = has[rows] & anti[rows] & np.isfinite(width[rows]) & (width[rows] <= hand.max_open)
+    if not ok.any():
+        return []
+    H, W = shape
+    cx, cy = centre
+    R = (len(grid) - 1) // 2  # the grid runs -R..R px
+    n = m.shape[1]
+    # clearance: integral image of other objects over rectangle + finger footprints
+    ii = np.pad(ob.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+    found = []
+    for r in rows[ok]:
+        left = lo[r] - hand.margin - hand.fthick
+        right = hi[r] + hand.margin + hand.fthick
+        c0, c1 = int(max(0, math.floor(left))), int(min(n, math.ceil(right) + 1))
+        r0, r1 = max(0, r - hand.half_jaw), min(len(grid), r + hand.half_jaw + 1)
+        blocked = ii[r1, c1] - ii[r0, c1] - ii[r1, c0] + ii[r0, c0]
+        if blocked > 0:
             continue
-        # clearance: integral image of other objects over rectangle + finger footprints
-        ii = np.pad(ob.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
-        for r in rows[ok]:
-            left = lo[r] - margin - fthick
-            right = hi[r] + margin + fthick
-            c0, c1 = int(max(0, math.floor(left))), int(min(n, math.ceil(right) + 1))
-            r0, r1 = max(0, r - half_jaw), min(len(grid), r + half_jaw + 1)
-            blocked = ii[r1, c1] - ii[r0, c1] - ii[r1, c0] + ii[r0, c0]
-            if blocked > 0:
-                continue
-            xc = 0.5 * (lo[r] + hi[r]) - R
-            yc = grid[r]
-            px = cx + xc * u[0] + yc * v[0]
-            py = cy + xc * u[1] + yc * v[1]
-            w_px = float(width[r])
-            hw_, hl_ = w_px / 2.0, jaw / 2.0
-            c_ = np.array([px, py])
-            rect = np.stack([c_ - u * hw_ - v * hl_, c_ + u * hw_ - v * hl_, c_ + u * hw_ + v * hl_,
-                             c_ - u * hw_ + v * hl_])  # == GraspRectangle.from_grasp(...).points
-            if rect[:, 0].min() < 0 or rect[:, 1].min() < 0 or rect[:, 0].max() > W - 1 or rect[:, 1].max() > H - 1:
-                continue
-            out["rects"].append(rect)
-            out["centres"].append((px, py))
-            out["angles"].append(theta)
-            out["widths"].append(w_px)
-            out["heights"].append(float(hmax[r]))
-    nlab = len(out["rects"])
+        xc = 0.5 * (lo[r] + hi[r]) - R
+        yc = grid[r]
+        px = cx + xc * u[0] + yc * v[0]
+        py = cy + xc * u[1] + yc * v[1]
+        w_px = float(width[r])
+        hw_, hl_ = w_px / 2.0, hand.jaw / 2.0
+        c_ = np.array([px, py])
+        rect = np.stack([c_ - u * hw_ - v * hl_, c_ + u * hw_ - v * hl_, c_ + u * hw_ + v * hl_,
+                         c_ - u * hw_ + v * hl_])  # == GraspRectangle.from_grasp(...).points
+        if rect[:, 0].min() < 0 or rect[:, 1].min() < 0 or rect[:, 0].max() > W - 1 or rect[:, 1].max() > H - 1:
+            continue
+        found.append((rect, (px, py), theta, w_px, float(hmax[r])))
+    return found
+
+
+def _resample(theta: float, centre, XY, mask: np.ndarray, other: np.ndarray, height: np.ndarray):
+    """The closing line's unit vectors u (closing) and v (jaw), pixel frame, and the object's mask,
+    the obstacles and the height map (m, the object's only) resampled on the grid XY about the
+    object's centre (x, y) px, aligned with the closing line at theta."""
+    cx, cy = centre
+    X, Y = XY
+    u = np.array([math.cos(theta), -math.sin(theta)], np.float32)
+    v = np.array([math.sin(theta), math.cos(theta)], np.float32)
+    mapx = (cx + X * u[0] + Y * v[0]).astype(np.float32)
+    mapy = (cy + X * u[1] + Y * v[1]).astype(np.float32)
+    m = cv2.remap(mask.astype(np.uint8), mapx, mapy, cv2.INTER_NEAREST, borderValue=0).astype(bool)
+    ob = cv2.remap(other.astype(np.uint8), mapx, mapy, cv2.INTER_NEAREST, borderValue=0).astype(np.float64)
+    hm = cv2.remap(height.astype(np.float32), mapx, mapy, cv2.INTER_NEAREST, borderValue=0)
+    hm = np.where(m, hm, 0.0)
+    return u, v, m, ob, hm
+
+
+def _jaw_band_profile(m: np.ndarray, hm: np.ndarray, hand: _HandPx, cfg: LabelConfig):
+    """Per row (jaw offset) of the resampled mask m: whether the object is there, its outermost
+    columns lo, hi over the jaw band, its highest point there (m), the opening width it needs
+    (px, margins included) and whether both contacts are antipodal (silhouette slope within the
+    friction cone, smoothed over 2 rows)."""
+    has = m.any(axis=1)
+    n = m.shape[1]
+    first = np.where(has, m.argmax(axis=1), np.nan).astype(np.float64)
+    last = np.where(has, n - 1 - m[:, ::-1].argmax(axis=1), np.nan).astype(np.float64)
+    lo = _window_reduce(first, hand.half_jaw, np.nanmin)
+    hi = _window_reduce(last, hand.half_jaw, np.nanmax)
+    hmax = _window_reduce(hm.max(axis=1).astype(np.float64), hand.half_jaw, np.nanmax)
+    width = (hi - lo + 1) + 2 * hand.margin
+    sl = np.abs(np.gradient(np.nan_to_num(first, nan=1e6), axis=0))
+    sr = np.abs(np.gradient(np.nan_to_num(last, nan=1e6), axis=0))
+    tan_c = math.tan(math.radians(cfg.cone_deg))
+    anti = (sl <= tan_c * 1.0 + 0.5) & (sr <= tan_c * 1.0 + 0.5)
+    return has, lo, hi, hmax, width, anti
+
+
+def _labels(found: list[tuple], jaw: float, body_id: int, cfg: LabelConfig) -> GraspLabels:
+    """The GraspLabels of one object's kept grasps, at most `max_per_object` spread evenly."""
+    nlab = len(found)
     if nlab == 0:
         return GraspLabels.empty()
     idx = np.arange(nlab)
     if nlab > cfg.max_per_object:
         idx = np.unique(np.round(np.linspace(0, nlab - 1, cfg.max_per_object)).astype(int))
+    rects, centres, angles, widths, heights = (list(c) for c in zip(*found))
     return GraspLabels(
-        rects=np.asarray(out["rects"], np.float32)[idx],
-        centres=np.asarray(out["centres"], np.float32)[idx],
-        angles=_angles_f32(np.asarray(out["angles"]))[idx],
-        widths_px=np.asarray(out["widths"], np.float32)[idx],
+        rects=np.asarray(rects, np.float32)[idx],
+        centres=np.asarray(centres, np.float32)[idx],
+        angles=_angles_f32(np.asarray(angles))[idx],
+        widths_px=np.asarray(widths, np.float32)[idx],
         jaw_px=np.full(len(idx), jaw, np.float32),
-        heights_m=np.asarray(out["heights"], np.float32)[idx],
+        heights_m=np.asarray(heights, np.float32)[idx],
         body_ids=np.full(len(idx), body_id, np.int32),
     )
 
