@@ -9,7 +9,8 @@ import pytest
 import torch
 from fsg.model import build_model
 from fsg.model.export import load_checkpoint
-from fsg.train.trainer import TrainConfig, input_spec, make_example, map_losses, train
+from fsg.train.config import TrainConfig
+from fsg.train.trainer import input_spec, make_example, map_losses, train
 
 from .toydata import toy_samples
 

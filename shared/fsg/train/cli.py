@@ -14,8 +14,10 @@ MODEL_CHOICES = ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")
 
 
 def _train(args) -> int:
+    from .checkpoints import resumed_command
+    from .config import TrainConfig
     from .datasets import load_samples_cached
-    from .trainer import TrainConfig, resumed_command, train
+    from .trainer import train
 
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
     cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,

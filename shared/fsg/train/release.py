@@ -63,9 +63,11 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     from fsg.preprocess import normalise_input
 
     from .cards import base_card, write_card
+    from .checkpoints import resumed_command
+    from .config import TrainConfig
     from .datasets import load_samples_cached
     from .evaluate import evaluate_model, format_table
-    from .trainer import TrainConfig, input_spec, resumed_command, train
+    from .trainer import input_spec, train
 
     command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
     run = Path(runs_dir) / name

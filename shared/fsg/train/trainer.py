@@ -8,7 +8,8 @@ spec. To save CPU time, training steps see a random `train_crop` x `train_crop` 
 160 px, around a random grasp) of the normalised 300 x 300 input; the network is fully
 convolutional, normalisation is computed over the whole 300 x 300 crop exactly as at inference,
 and validation runs on the full 300 x 300 input. Deterministic for a seed (single process).
-Checkpoints: OUT/best.pt (lowest validation loss), OUT/last.pt; OUT/history.json per epoch.
+Checkpoints: OUT/best.pt (lowest validation loss), OUT/last.pt; OUT/history.json per epoch
+(fsg.train.checkpoints); the settings: fsg.train.config.TrainConfig.
 
 Loss: MSE per map (the height's only over samples with height labels, weighted by
 `height_loss_weight`); a model with a height_logvar head adds `height_nll_weight` x the Gaussian NLL
@@ -25,39 +26,33 @@ never cut. A run stops by `epochs` ("epoch_limit"), early stopping ("early_stopp
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import math
-import os
-import random
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fsg.model import HEIGHT_SCALE_M, LOGVAR_MAX, LOGVAR_MIN, SPECS, WIDTH_SCALE_PX, build_model
+from fsg.model import LOGVAR_MAX, LOGVAR_MIN, SPECS, build_model
 from fsg.preprocess import normalise_input
 
 from .augment import AugmentConfig, augment
+from .checkpoints import (
+    load_resume_state,
+    rng_states,
+    samples_fingerprint,
+    save_atomic,
+    set_rng_states,
+    write_atomic,
+)
+from .config import TrainConfig, epoch_lr
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
 
 log = logging.getLogger(__name__)
-
-
-def epoch_lr(cfg, epoch: int) -> float:
-    """Learning rate of (0-based) `epoch`: constant, or cosine-annealed from cfg.lr to
-    cfg.lr * cfg.lr_min_fraction at the last epoch (a function of the epoch: resumes exactly)."""
-    if cfg.lr_schedule == "constant":
-        return cfg.lr
-    if cfg.lr_schedule != "cosine":
-        raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {cfg.lr_schedule!r}")
-    lo = cfg.lr * cfg.lr_min_fraction
-    t = epoch / max(1, cfg.epochs - 1)
-    return lo + 0.5 * (cfg.lr - lo) * (1.0 + math.cos(math.pi * t))
 
 
 def input_spec(model_name: str) -> dict:
@@ -74,34 +69,6 @@ def input_spec(model_name: str) -> dict:
                                       "clipped to [-1, 1]; rgb/255 minus one global mean over the crop"}}
 
 
-@dataclass
-class TrainConfig:
-    model: str = "fsg"
-    epochs: int = 30
-    batch_size: int = 32
-    lr: float = 3e-3
-    doconv: bool | None = None  # None: the model's own choice (FSG: DO-Conv); False: plain convolutions
-    lr_schedule: str = "constant"  # "cosine": lr -> lr * lr_min_fraction over `epochs` (per epoch)
-    lr_min_fraction: float = 0.05
-    seed: int = 0
-    val_fraction: float = 0.1
-    patience: int = 6
-    train_crop: int = 160
-    threads: int = 2
-    bf16: bool = True
-    augment: bool = True
-    photometric: bool = True  # colour / light / noise / depth-disturbance step of the augmentation
-    max_minutes: float | None = None
-    width_scale_px: float = WIDTH_SCALE_PX
-    height_scale_m: float = HEIGHT_SCALE_M
-    height_loss_weight: float = 1.0  # 1 = plain sum of per-map MSE (paper); >1 trains the H head harder
-    height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
-
-
-#: TrainConfig fields a resumed run may change (they do not alter the epochs already run).
-RESUMABLE_CHANGES = ("epochs", "max_minutes", "threads", "patience")
-#: Why a run stopped (summary "stop_reason", history "stopped").
-STOP_REASONS = ("epoch_limit", "early_stopping", "time_cap")
 #: Heads learnt without a label map of their own.
 UNLABELLED_HEADS = ("height_logvar",)
 
@@ -203,67 +170,29 @@ def set_seed(seed: int) -> None:
     torch.use_deterministic_algorithms(True, warn_only=True)
 
 
-def samples_fingerprint(samples: list[GraspSample]) -> str:
-    """sha256 over the scene ids and grasp counts: a resumed run must see the same samples."""
-    h = hashlib.sha256()
-    for smp in samples:
-        h.update(f"{smp.scene_id}/{len(smp.rects)};".encode())
-    return h.hexdigest()
+@dataclass
+class _Run:
+    """One training run: what it trains (model, optimiser, the trainer's generator, the samples'
+    fingerprint, OUT) and where it stands: the epochs' history, the best validation loss and its
+    epoch, epochs without improvement, the first epoch of this invocation, the earlier sessions'
+    wall time (s), this session's number, the wall time after the last epoch (s) and why it
+    stopped (None while it runs)."""
 
-
-def _save_atomic(obj, path: Path) -> None:
-    """torch.save via a temporary file: a run killed while saving keeps the previous checkpoint."""
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def _write_atomic(text: str, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _rng_states(rng: np.random.Generator) -> dict:
-    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state(),
-            "trainer": rng.bit_generator.state}
-
-
-def _set_rng_states(st: dict, rng: np.random.Generator) -> None:
-    random.setstate(st["python"])
-    np.random.set_state(st["numpy"])
-    torch.set_rng_state(st["torch"])
-    rng.bit_generator.state = st["trainer"]
-
-
-def load_resume_state(path: Path, cfg: TrainConfig, fingerprint: str) -> dict:
-    """The training state of OUT/last.pt, checked against this run's config and samples."""
-    if not path.exists():
-        raise FileNotFoundError(f"--resume: no checkpoint {path}")
-    ck = torch.load(str(path), map_location="cpu", weights_only=False)
-    st = ck.get("train_state")
-    if st is None:
-        raise ValueError(f"--resume: {path} holds no training state (written before resumable training)")
-    new, defaults = asdict(cfg), asdict(TrainConfig())
-    old = {**defaults, **ck["config"]}  # a field added since the checkpoint has its default
-    diff = [f"{k}: checkpoint {old[k]!r}, given {v!r}" for k, v in new.items()
-            if k not in RESUMABLE_CHANGES and old[k] != v]
-    if old["lr_schedule"] != "constant" and old["epochs"] != cfg.epochs:  # the schedule spans the epochs
-        diff.append(f"epochs: checkpoint {old['epochs']!r}, given {cfg.epochs!r} (the {old['lr_schedule']} "
-                    "learning-rate schedule spans the epochs: cut such a run with --max-minutes)")
-    if diff:
-        raise ValueError(f"--resume: the run in {path.parent} was made with other settings ("
-                         + "; ".join(diff) + f"); only {', '.join(RESUMABLE_CHANGES)} may change")
-    if st["samples_sha256"] != fingerprint:
-        raise ValueError(f"--resume: the run in {path.parent} was trained on other samples (scene ids differ)")
-    return {**st, "state_dict": ck["state_dict"]}
-
-
-def resumed_command(out_dir: str | Path, command: str) -> str:
-    """`command` preceded by the earlier sessions' commands of the run in OUT (its summary.json)."""
-    prev = Path(out_dir) / "summary.json"
-    prev_cmd = json.loads(prev.read_text()).get("command") if prev.exists() else None
-    return f"{prev_cmd} && {command}" if prev_cmd else command
+    cfg: TrainConfig
+    out: Path
+    model: torch.nn.Module
+    opt: torch.optim.Optimizer
+    rng: np.random.Generator
+    fingerprint: str
+    history: list = field(default_factory=list)
+    best: float = math.inf
+    best_epoch: int = -1
+    bad: int = 0
+    start: int = 0
+    done_s: float = 0.0
+    session: int = 0
+    elapsed_s: float = 0.0
+    stop: str | None = None
 
 
 def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, progress: bool = True,
@@ -273,8 +202,6 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     resume: continue the run of OUT/last.pt (same settings and samples; `RESUMABLE_CHANGES` may
     differ, e.g. a larger `epochs`); `max_minutes` caps this invocation's time.
     """
-    from tqdm import tqdm
-
     if not samples:
         raise ValueError("no training samples")
     out = Path(out_dir)
@@ -282,87 +209,117 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
     model = build_model(cfg.model, cfg.doconv)
-    heads = model.output_names
     spec = input_spec(cfg.model)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     tr_idx, va_idx = split_indices(len(samples), cfg.val_fraction, cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    fingerprint = samples_fingerprint(samples)
-    history, best, best_epoch, bad, start, done_s, session, stop = [], math.inf, -1, 0, 0, 0.0, 0, None
+    run = _Run(cfg, out, model, opt, np.random.default_rng(cfg.seed), samples_fingerprint(samples))
     if resume:
-        st = load_resume_state(out / "last.pt", cfg, fingerprint)
-        model.load_state_dict(st["state_dict"])
-        opt.load_state_dict(st["optimizer"])
-        _set_rng_states(st["rng"], rng)
-        history, best, best_epoch, bad = st["history"], st["best_val_loss"], st["best_epoch"], st["bad_epochs"]
-        start, done_s, session = st["epoch"], st["wall_time_s"], st["session"] + 1
-        stop = "early_stopping" if st["stop_reason"] == "early_stopping" or bad >= cfg.patience else None
-        log.info("%s resumed after epoch %d (best %d, %d epochs without improvement)", cfg.model, start,
-                 best_epoch, bad)
+        _resume(run)
     t0 = time.time()
-    for epoch in range(start, cfg.epochs if stop is None else start):
-        for group in opt.param_groups:
-            group["lr"] = epoch_lr(cfg, epoch)
-        model.train()
-        order = rng.permutation(tr_idx)
-        run = {}
-        nb = 0
-        bar = tqdm(batches(samples, order, cfg, spec, heads, rng, cfg.train_crop),
-                   total=math.ceil(len(order) / cfg.batch_size), desc=f"{cfg.model} epoch {epoch + 1}/{cfg.epochs}",
-                   disable=not progress, leave=False)
-        for x, y, hw in bar:
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                outputs = model(x)
-            ls = map_losses(outputs, y, heads, hw)
-            loss = sum(v * loss_weight(k, cfg) for k, v in ls.items())
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            nb += 1
-            for k, v in ls.items():
-                run[k] = run.get(k, 0.0) + float(v.detach())
-            bar.set_postfix(loss=f"{float(loss.detach()):.4f}", q=f"{float(ls['quality'].detach()):.4f}")
-        train_l = {k: v / max(nb, 1) for k, v in run.items()}
-        train_l["total"] = mse_total(train_l)
+    for epoch in range(run.start, cfg.epochs if run.stop is None else run.start):
+        train_l = _train_epoch(run, epoch, samples, tr_idx, spec, progress)
         val_l = evaluate_loss(model, samples, va_idx, cfg, spec) if len(va_idx) else train_l
-        session_s = time.time() - t0
-        elapsed = done_s + session_s
-        entry = {"epoch": epoch + 1, "train": train_l, "val": val_l, "elapsed_s": round(elapsed, 1),
-                 "session": session}
-        history.append(entry)
-        log.info("%s epoch %d train %.5f val %.5f (%.0f s)", cfg.model, epoch + 1, train_l["total"],
-                 val_l["total"], elapsed)
-        ck = {"model_name": cfg.model, "state_dict": model.state_dict(), "epoch": epoch + 1,
-              "config": asdict(cfg), "val_loss": val_l["total"]}
-        if val_l["total"] < best:
-            best, best_epoch, bad = val_l["total"], epoch + 1, 0
-            _save_atomic(ck, out / "best.pt")
-        else:
-            bad += 1
-        if bad >= cfg.patience:
-            stop = "early_stopping"
-            log.info("early stopping after epoch %d (best %d)", epoch + 1, best_epoch)
-        elif epoch + 1 >= cfg.epochs:
-            stop = "epoch_limit"
-        elif cfg.max_minutes is not None and session_s > 60 * cfg.max_minutes:
-            stop = "time_cap"
-            log.info("time limit of %.1f min reached after epoch %d", cfg.max_minutes, epoch + 1)
-        if stop is not None:
-            entry["stopped"] = stop
-        ck["train_state"] = {"optimizer": opt.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
-                             "best_epoch": best_epoch, "bad_epochs": bad, "rng": _rng_states(rng),
-                             "history": history, "wall_time_s": elapsed, "session": session,
-                             "stop_reason": stop, "samples_sha256": fingerprint}
-        _save_atomic(ck, out / "last.pt")
-        _write_atomic(json.dumps(history, indent=1), out / "history.json")
-        if stop is not None:
+        improved = _book_epoch(run, epoch, train_l, val_l, time.time() - t0)
+        _save_epoch(run, epoch, val_l["total"], improved)
+        if run.stop is not None:
             break
-    if stop is None:  # nothing left to run (a resumed run that had reached its epochs)
-        stop = "epoch_limit"
-    wall = (history[-1]["elapsed_s"] if history else 0.0)
-    summary = {"model": cfg.model, "config": asdict(cfg), "epochs": len(history), "best_epoch": best_epoch,
-               "best_val_loss": best, "stop_reason": stop, "wall_time_s": round(max(wall, done_s), 1),
-               "session_wall_time_s": round(time.time() - t0, 1), "resumed_from_epoch": start if resume else None,
-               "n_train": int(len(tr_idx)), "n_val": int(len(va_idx)), "history": history}
-    _write_atomic(json.dumps(summary, indent=1), out / "summary.json")
+    if run.stop is None:  # nothing left to run (a resumed run that had reached its epochs)
+        run.stop = "epoch_limit"
+    wall = (run.history[-1]["elapsed_s"] if run.history else 0.0)
+    summary = {"model": cfg.model, "config": asdict(cfg), "epochs": len(run.history), "best_epoch": run.best_epoch,
+               "best_val_loss": run.best, "stop_reason": run.stop, "wall_time_s": round(max(wall, run.done_s), 1),
+               "session_wall_time_s": round(time.time() - t0, 1), "resumed_from_epoch": run.start if resume else None,
+               "n_train": int(len(tr_idx)), "n_val": int(len(va_idx)), "history": run.history}
+    write_atomic(json.dumps(summary, indent=1), out / "summary.json")
     return summary
+
+
+def _resume(run: _Run) -> None:
+    """Continue the run of OUT/last.pt: its weights, Adam state, generators and where it stood."""
+    st = load_resume_state(run.out / "last.pt", run.cfg, run.fingerprint)
+    run.model.load_state_dict(st["state_dict"])
+    run.opt.load_state_dict(st["optimizer"])
+    set_rng_states(st["rng"], run.rng)
+    run.history, run.best, run.best_epoch, run.bad = st["history"], st["best_val_loss"], st["best_epoch"], st["bad_epochs"]
+    run.start, run.done_s, run.session = st["epoch"], st["wall_time_s"], st["session"] + 1
+    run.stop = "early_stopping" if st["stop_reason"] == "early_stopping" or run.bad >= run.cfg.patience else None
+    log.info("%s resumed after epoch %d (best %d, %d epochs without improvement)", run.cfg.model, run.start,
+             run.best_epoch, run.bad)
+
+
+def _train_epoch(run: _Run, epoch: int, samples: list[GraspSample], tr_idx: np.ndarray, spec: dict,
+                 progress: bool) -> dict[str, float]:
+    """One epoch (0-based) over the training samples in a fresh random order at `epoch_lr`: the mean
+    losses per map over its batches and their selection "total"."""
+    from tqdm import tqdm
+
+    cfg, model, opt = run.cfg, run.model, run.opt
+    heads = model.output_names
+    for group in opt.param_groups:
+        group["lr"] = epoch_lr(cfg, epoch)
+    model.train()
+    order = run.rng.permutation(tr_idx)
+    sums = {}
+    nb = 0
+    bar = tqdm(batches(samples, order, cfg, spec, heads, run.rng, cfg.train_crop),
+               total=math.ceil(len(order) / cfg.batch_size), desc=f"{cfg.model} epoch {epoch + 1}/{cfg.epochs}",
+               disable=not progress, leave=False)
+    for x, y, hw in bar:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+            outputs = model(x)
+        ls = map_losses(outputs, y, heads, hw)
+        loss = sum(v * loss_weight(k, cfg) for k, v in ls.items())
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        nb += 1
+        for k, v in ls.items():
+            sums[k] = sums.get(k, 0.0) + float(v.detach())
+        bar.set_postfix(loss=f"{float(loss.detach()):.4f}", q=f"{float(ls['quality'].detach()):.4f}")
+    train_l = {k: v / max(nb, 1) for k, v in sums.items()}
+    train_l["total"] = mse_total(train_l)
+    return train_l
+
+
+def _book_epoch(run: _Run, epoch: int, train_l: dict, val_l: dict, session_s: float) -> bool:
+    """Enter epoch `epoch` (0-based) in the history with this session's time so far (s), keep the
+    best validation loss and the patience count, and say why the run stops (early stopping, the
+    epoch limit, the time cap; None: it goes on). True when the epoch is the best so far."""
+    cfg = run.cfg
+    run.elapsed_s = run.done_s + session_s
+    entry = {"epoch": epoch + 1, "train": train_l, "val": val_l, "elapsed_s": round(run.elapsed_s, 1),
+             "session": run.session}
+    run.history.append(entry)
+    log.info("%s epoch %d train %.5f val %.5f (%.0f s)", cfg.model, epoch + 1, train_l["total"],
+             val_l["total"], run.elapsed_s)
+    improved = val_l["total"] < run.best
+    if improved:
+        run.best, run.best_epoch, run.bad = val_l["total"], epoch + 1, 0
+    else:
+        run.bad += 1
+    if run.bad >= cfg.patience:
+        run.stop = "early_stopping"
+        log.info("early stopping after epoch %d (best %d)", epoch + 1, run.best_epoch)
+    elif epoch + 1 >= cfg.epochs:
+        run.stop = "epoch_limit"
+    elif cfg.max_minutes is not None and session_s > 60 * cfg.max_minutes:
+        run.stop = "time_cap"
+        log.info("time limit of %.1f min reached after epoch %d", cfg.max_minutes, epoch + 1)
+    if run.stop is not None:
+        entry["stopped"] = run.stop
+    return improved
+
+
+def _save_epoch(run: _Run, epoch: int, val_loss: float, improved: bool) -> None:
+    """OUT/best.pt when the epoch improved, OUT/last.pt with the whole training state (what a resume
+    needs), OUT/history.json."""
+    ck = {"model_name": run.cfg.model, "state_dict": run.model.state_dict(), "epoch": epoch + 1,
+          "config": asdict(run.cfg), "val_loss": val_loss}
+    if improved:
+        save_atomic(ck, run.out / "best.pt")
+    ck["train_state"] = {"optimizer": run.opt.state_dict(), "epoch": epoch + 1, "best_val_loss": run.best,
+                         "best_epoch": run.best_epoch, "bad_epochs": run.bad, "rng": rng_states(run.rng),
+                         "history": run.history, "wall_time_s": run.elapsed_s, "session": run.session,
+                         "stop_reason": run.stop, "samples_sha256": run.fingerprint}
+    save_atomic(ck, run.out / "last.pt")
+    write_atomic(json.dumps(run.history, indent=1), run.out / "history.json")

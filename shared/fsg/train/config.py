@@ -1,0 +1,56 @@
+"""The settings of a training run (`TrainConfig`, what `fsg train` sets) and its learning-rate
+schedule per epoch."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fsg.model import HEIGHT_SCALE_M, WIDTH_SCALE_PX
+
+
+def epoch_lr(cfg, epoch: int) -> float:
+    """Learning rate of (0-based) `epoch`: constant, or cosine-annealed from cfg.lr to
+    cfg.lr * cfg.lr_min_fraction at the last epoch (a function of the epoch: resumes exactly)."""
+    if cfg.lr_schedule == "constant":
+        return cfg.lr
+    if cfg.lr_schedule != "cosine":
+        raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {cfg.lr_schedule!r}")
+    lo = cfg.lr * cfg.lr_min_fraction
+    t = epoch / max(1, cfg.epochs - 1)
+    return lo + 0.5 * (cfg.lr - lo) * (1.0 + math.cos(math.pi * t))
+
+
+@dataclass
+class TrainConfig:
+    """A training run's settings: model name, epochs, batch size (samples), learning rate and its
+    schedule, seeds, the validation share (0..1), early-stopping patience (epochs), the training
+    window (px of the 300 x 300 input), CPU threads, bf16 autocast, augmentation, a time cap
+    (minutes, per invocation), the label scales (px, m) and the height losses' weights."""
+
+    model: str = "fsg"
+    epochs: int = 30
+    batch_size: int = 32
+    lr: float = 3e-3
+    doconv: bool | None = None  # None: the model's own choice (FSG: DO-Conv); False: plain convolutions
+    lr_schedule: str = "constant"  # "cosine": lr -> lr * lr_min_fraction over `epochs` (per epoch)
+    lr_min_fraction: float = 0.05
+    seed: int = 0
+    val_fraction: float = 0.1
+    patience: int = 6
+    train_crop: int = 160
+    threads: int = 2
+    bf16: bool = True
+    augment: bool = True
+    photometric: bool = True  # colour / light / noise / depth-disturbance step of the augmentation
+    max_minutes: float | None = None
+    width_scale_px: float = WIDTH_SCALE_PX
+    height_scale_m: float = HEIGHT_SCALE_M
+    height_loss_weight: float = 1.0  # 1 = plain sum of per-map MSE (paper); >1 trains the H head harder
+    height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
+
+
+#: TrainConfig fields a resumed run may change (they do not alter the epochs already run).
+RESUMABLE_CHANGES = ("epochs", "max_minutes", "threads", "patience")
+#: Why a run stopped (summary "stop_reason", history "stopped").
+STOP_REASONS = ("epoch_limit", "early_stopping", "time_cap")
