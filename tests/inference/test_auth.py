@@ -8,10 +8,11 @@ import json
 
 import httpx
 import pytest
-from conftest import files_for
 from fsg_inference.auth import Auth, key_hash, main, parse_keys
 from fsg_inference.settings import Settings, settings_error
 from pydantic import ValidationError
+
+from .helpers import files_for
 
 READ, EXEC, METRICS = "read-key-1", "exec-key-2", "metrics-key-3"
 KEYS = json.dumps([{"name": "reader", "sha256": key_hash(READ), "scopes": ["read"]},

@@ -8,7 +8,8 @@ import socket
 import cv2
 import numpy as np
 import pytest
-from conftest import D435, T_WORLD_CAMERA, files_for, npy_bytes, png_depth, png_rgb
+
+from .helpers import D435, T_WORLD_CAMERA, files_for, npy_bytes, png_depth, png_rgb
 
 
 def err(r, status: int, field: str | None, *words: str) -> dict:
@@ -264,7 +265,7 @@ def test_table_plane_behind_or_beside_the_camera(client, scene):
 
 def test_view_that_needs_more_than_the_image(client):
     """A table 0.35 m below the camera: 420 mm of table need more than the 640 x 480 image holds."""
-    from conftest import box_scene
+    from .helpers import box_scene
 
     rgb, depth = box_scene(table_depth=0.35, box_height=0.03)
     cam = dict(D435, table_plane=[0, 0, -1.0, 0.35])

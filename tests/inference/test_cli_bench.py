@@ -8,8 +8,9 @@ import subprocess
 import sys
 
 import httpx
-from conftest import files_for, free_port
-from fsg.net import wait_http
+from fsg.net import free_port, wait_http
+
+from .helpers import files_for
 
 
 def test_fsg_serve_process(models_dir, scene):

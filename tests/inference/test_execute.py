@@ -7,9 +7,11 @@ import time
 
 import httpx
 import pytest
-from conftest import D435, T_WORLD_CAMERA, files_for, free_port, zenoh_peer
 from fsg import keys
+from fsg.net import free_port
 from fsg.schemas import GraspPlan, loads
+
+from .helpers import D435, T_WORLD_CAMERA, files_for, zenoh_peer
 
 
 @pytest.fixture(scope="module")

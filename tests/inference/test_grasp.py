@@ -8,7 +8,8 @@ import math
 import cv2
 import numpy as np
 import pytest
-from conftest import T_WORLD_CAMERA, files_for, jpeg_rgb, npy_bytes
+
+from .helpers import T_WORLD_CAMERA, files_for, jpeg_rgb, npy_bytes
 
 REQUIRED = {"request_id", "model", "table_depth_m", "timings_ms", "grasps", "job_id"}
 

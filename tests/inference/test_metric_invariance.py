@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import SHIPPED
+
+from .helpers import SHIPPED
 
 pytest.importorskip("pybullet")
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import socket
 import threading
@@ -11,21 +10,8 @@ import time
 
 import httpx
 import pytest
-from conftest import files_for
 
-
-def metric(text: str, name: str, **labels) -> float:
-    """Value of one sample of a Prometheus text exposition (0 when absent)."""
-    for line in text.splitlines():
-        if line.startswith("#") or not line.startswith(name):
-            continue
-        m = re.match(r"^([a-zA-Z_:][\w:]*)(\{[^}]*\})?\s+(\S+)$", line)
-        if not m or m.group(1) != name:
-            continue
-        got = dict(re.findall(r'(\w+)="([^"]*)"', m.group(2) or ""))
-        if all(got.get(k) == str(v) for k, v in labels.items()):
-            return float(m.group(3))
-    return 0.0
+from .helpers import files_for, metric
 
 
 def test_healthz_and_readyz(client):

@@ -13,10 +13,10 @@ from importlib import metadata
 
 import httpx
 import pytest
-from conftest import REPO, files_for
 from fsg.ort_session import cpu_has_bf16, openvino_available, openvino_devices, resolve
 from packaging.requirements import Requirement
-from test_ops import metric
+
+from .helpers import REPO, files_for, metric
 
 ORT_BUILDS = ("onnxruntime", "onnxruntime-openvino")
 

@@ -10,9 +10,10 @@ import sys
 import time
 
 import pytest
-from conftest import free_port
+from fsg.net import free_port
 from fsg.schemas import FrameInfo, GraspPlan, PlanGrasp, PlanHeights, StatusEvent, dumps
-from ui_cell import CELL, fake_cell
+
+from .ui_cell import CELL, fake_cell
 
 pytest.importorskip("mcap")
 

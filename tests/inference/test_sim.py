@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHIPPED, files_for, npy_bytes, png_rgb
+
+from .helpers import SHIPPED, files_for, npy_bytes, png_rgb
 
 pytest.importorskip("pybullet")
 

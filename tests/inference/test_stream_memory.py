@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import httpx
 import numpy as np
-from conftest import files_for
 from fsg_inference.pipeline import TemporalFilters
+
+from .helpers import files_for
 
 MB = 2**20
 

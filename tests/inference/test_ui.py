@@ -14,9 +14,11 @@ import cv2
 import httpx
 import numpy as np
 import pytest
-from conftest import D435, T_WORLD_CAMERA, files_for, free_port, npy_bytes, png_rgb
+from fsg.net import free_port
 from fsg.schemas import ErrorResponse, GraspResponse, StatusEvent
-from ui_cell import CELL, fake_cell, scene_frame
+
+from .helpers import D435, T_WORLD_CAMERA, files_for, npy_bytes, png_rgb
+from .ui_cell import CELL, fake_cell, scene_frame
 
 KEY = "ui-test-key"
 

@@ -15,8 +15,9 @@ import shutil
 from pathlib import Path
 
 import pytest
-from conftest import REPO, SHIPPED
 from fsg.net import free_port
+
+from .helpers import REPO, SHIPPED
 
 CHROMIUM = os.environ.get("FSG_CHROMIUM", "/usr/bin/chromium")
 ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking",

@@ -8,11 +8,12 @@ import contextlib
 import queue
 
 import numpy as np
-from conftest import D435, T_WORLD_CAMERA, box_scene, zenoh_peer
 from fsg import keys
 from fsg.frames import RGBDFrame, encode_frame
 from fsg.geometry import CameraIntrinsics
 from fsg.schemas import ControlCommand, ExecutorState, StatusEvent, dumps, loads
+
+from .helpers import D435, T_WORLD_CAMERA, box_scene, zenoh_peer
 
 CELL = "uicell"
 
