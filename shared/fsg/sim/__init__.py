@@ -1,12 +1,16 @@
 """Simulated fuzzy-depth world (PyBullet) and the synthetic dataset generator.
 
-Modules (pybullet is imported only inside `scene` and `dataset`, never at package import):
+Modules (pybullet is imported only by `scene`, `bodies`, `ur5`, `soft_gripper` and, to check a
+mesh, `user_objects`; never at package import):
 
-- `objects`: seeded procedural object families, materials, the fixed train / test split.
-- `sensor`: the D435-class fuzzy-depth sensor model and the RGB compositing of materials.
-- `scene`: `SimWorld`, the PyBullet world (table, basket, objects, the overhead camera).
+- `objects`: seeded procedural object families, materials, the fixed train / test / holdout split.
+- `sensor`: the D435-class fuzzy-depth sensor model; `rgb_compositing`: the colour image of the
+  materials; `sensor_fields`: the noise fields, blobs and normals both use; `stereo`: IR + SGBM.
+- `scene`: `SimWorld`, the PyBullet world, on `layout` (table, basket, drop area, overhead
+  camera), `bodies` (their PyBullet bodies), `gl_camera` and `sim_frame` (one capture).
 - `labels`: geometric grasp labels (Cornell rectangles + heights) from the true height map.
-- `dataset`: `fsg data generate` shards, `load_dataset` / `iter_scenes`, preview and stats.
+- `dataset`: the `fsg data generate` generator; `dataset_scene`: one scene; `dataset_files`: the
+  manifest and shards; `dataset_reader`: `load_dataset` / `iter_scenes`; preview and stats.
 - `cli`: `register(subparsers)` adding the `fsg data` command group.
 
 World layout (docs/sim.md): z up, table top z = 0, camera at (0, 0, 1.0) looking straight down,
