@@ -13,9 +13,10 @@ import time
 
 import httpx
 import pytest
-from conftest import files_for
 from fsg_inference.settings import Settings, settings_error
 from pydantic import ValidationError
+
+from .helpers import files_for
 
 HEAD = b"POST /grasp HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: multipart/form-data; boundary=b\r\n"
 

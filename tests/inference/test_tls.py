@@ -14,9 +14,10 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import files_for
 from fsg.net import free_port, wait_http
 from fsg_tools.security import init
+
+from .helpers import files_for
 
 FSG = Path(sys.executable).with_name("fsg")
 

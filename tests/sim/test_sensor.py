@@ -128,7 +128,7 @@ def test_glass_that_returns_ir_shows_its_rim_in_stereo_depth():
 
 
 def test_glass_appearance_is_drawn_per_scene_and_the_layout_lies_inside():
-    from fsg.sim.dataset import scene_rng
+    from fsg.sim.dataset_scene import scene_rng
     from fsg.sim.randomise import GLASS_IR_RANGES, GLASS_RANGES, draw_world
     from fsg.sim.sensor import SensorConfig
     from fsg.sim.stereo import StereoConfig
