@@ -8,7 +8,8 @@ from __future__ import annotations
 import httpx
 import numpy as np
 import pytest
-from conftest import D435, box_scene, files_for, npy_bytes, png_rgb
+
+from .helpers import D435, box_scene, files_for, npy_bytes, png_rgb
 
 
 @pytest.fixture(scope="module")

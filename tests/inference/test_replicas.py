@@ -11,8 +11,9 @@ import threading
 import time
 
 import pytest
-from conftest import SHIPPED
 from fsg.grasp_query import GraspNoReply, ZenohGraspClient
+
+from .helpers import SHIPPED
 
 
 @pytest.fixture()

@@ -10,22 +10,23 @@ import json
 import httpx
 import numpy as np
 import pytest
-from conftest import (
+from fsg import keys
+from fsg.frames import RGBDFrame, encode_frame
+from fsg.geometry import CameraIntrinsics
+from fsg.grasp_query import GraspNoReply, GraspQueryError, ZenohGraspClient
+from fsg.net import free_port
+from fsg.schemas import GraspResponse
+
+from .helpers import (
     D435,
     SHIPPED,
     T_WORLD_CAMERA,
     box_scene,
     files_for,
-    free_port,
     npy_bytes,
     png_rgb,
     zenoh_peer,
 )
-from fsg import keys
-from fsg.frames import RGBDFrame, encode_frame
-from fsg.geometry import CameraIntrinsics
-from fsg.grasp_query import GraspNoReply, GraspQueryError, ZenohGraspClient
-from fsg.schemas import GraspResponse
 
 CELL = "zcell"
 PLANE = [0.0, 0.0, 1.0, -1.0]  # z = 1 m in the camera frame
