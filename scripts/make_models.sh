@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Regenerate the three shipped models from the data generator's seeds (`make models`).
-#   1. simulated data: the randomised world (fsg-sim-5: camera presets, heights 0.55-1.25 m, tilt <= 15 deg,
-#      light, tables, the parametric sensor with drawn parameters or the stereo sensor, 1-6 objects),
-#      train split seed 11 (TRAIN_SCENES), and the layout's unseen-object test split seed 2 (TEST_SCENES),
-#      unless data/train5 and data/test5 already exist (FORCE_DATA=1 regenerates them);
+#   1. simulated data: the randomised world (fsg-sim-6: camera presets, heights 0.55-1.25 m, tilt <= 15 deg,
+#      light, table colours and patterns, glass appearance, the parametric sensor with drawn parameters or
+#      the stereo sensor, 1-6 objects), train split seed 11 (TRAIN_SCENES), and the layout's unseen-object
+#      test split seed 2 (TEST_SCENES), unless data/train6 and data/test5 already exist (FORCE_DATA=1
+#      regenerates them; the layout world is byte-identical in fsg-sim-5 and 6, hence test5);
 #   2. for fsg, ggcnn2-rgbd, ggcnn2-depth: train (2 threads, bf16 autocast) -> fold DO-Conv ->
 #      ONNX export + parity -> `fsg eval` on the test split -> models/<name>.onnx + models/<name>.json.
 # Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (15), MAX_MIN (a safety time cap per model),
@@ -18,10 +19,10 @@ FSG_HEIGHT_WEIGHT=${FSG_HEIGHT_WEIGHT:-3}
 MAX_MIN=${MAX_MIN:-90}
 export OMP_NUM_THREADS=2
 
-if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_train5 ]]; then
-  $PY -m fsg.cli data generate --out data/train5 --world random --sensor mix --clutter 6 --split train \
+if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_train6 ]]; then
+  $PY -m fsg.cli data generate --out data/train6 --world random --sensor mix --clutter 6 --split train \
       --scenes "$TRAIN_SCENES" --seed 11 --workers 2
-  touch data/READY_train5
+  touch data/READY_train6
 fi
 if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_test5 ]]; then
   $PY -m fsg.cli data generate --out data/test5 --split test --scenes "$TEST_SCENES" --seed 2 --workers 2
@@ -29,7 +30,7 @@ if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_test5 ]]; then
 fi
 
 mkdir -p runs/cache models runs/make
-rm -f runs/cache/train5.pkl runs/cache/test5.pkl  # pre-processed views of THIS data, rebuilt once
+rm -f runs/cache/train6.pkl runs/cache/test5.pkl  # pre-processed views of THIS data, rebuilt once
 # The shipped run: every model the same EPOCHS (15), Adam cosine-annealed to 5 % of lr 1e-3 over them,
 # batch 32, seed 0, patience 8 (best validation epoch kept), bf16 autocast, augmentation with the
 # photometric step (fsg.train.augment). The networks see the metric view (fsg.view, 1.4 mm/px).
@@ -40,16 +41,16 @@ rm -f runs/cache/train5.pkl runs/cache/test5.pkl  # pre-processed views of THIS 
 # detached features. A run cut by MAX_MIN continues with RESUME=1 (fsg train --resume).
 train() {  # name threads minutes lr [extra args]
   local name=$1 threads=$2 minutes=$3 lr=$4; shift 4
-  OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train5 --out "runs/make/$name" \
+  OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train6 --out "runs/make/$name" \
       --lr "$lr" --lr-schedule cosine --max-minutes "$minutes" --epochs "$EPOCHS" --patience 8 \
-      --threads "$threads" --cache runs/cache/train5.pkl ${RESUME:+--resume} "$@"
+      --threads "$threads" --cache runs/cache/train6.pkl ${RESUME:+--resume} "$@"
 }
 # one thread per run, two runs side by side (the shipped models were trained so: the thread count
 # changes float reductions, so a run on another count gives close but not bit-identical weights)
 train fsg 1 "$MAX_MIN" 1e-3 --no-doconv --height-weight "$FSG_HEIGHT_WEIGHT" & train ggcnn2-rgbd 1 "$MAX_MIN" 1e-3; wait
 train ggcnn2-depth 1 "$MAX_MIN" 1e-3
 for name in fsg ggcnn2-rgbd ggcnn2-depth; do
-  $PY -m fsg.cli release --model "$name" --train data/train5 --test data/test5 --models models --runs runs/make \
+  $PY -m fsg.cli release --model "$name" --train data/train6 --test data/test5 --models models --runs runs/make \
       --skip-train --threads 2 --test-cache runs/cache/test5.pkl
 done
 $PY -m fsg.train.report models > docs/model-results.md
