@@ -158,8 +158,15 @@ async def _plan(request: Request, state: StateDep, execute: bool, top_k: int) ->
 
 
 def router() -> APIRouter:
+    """The page and its API: frame views, commands (plan, execute, cancel, stop), state, events."""
     r = APIRouter(include_in_schema=False)
+    _frame_routes(r)
+    _command_routes(r)
+    _state_routes(r)
+    return r
 
+
+def _frame_routes(r: APIRouter) -> None:
     @r.get("/ui")
     @r.get("/ui/")
     async def page():
@@ -184,6 +191,8 @@ def router() -> APIRouter:
         return Response(png, media_type="image/png", headers={"Cache-Control": "no-store",
                                                                   "X-Frame-Seq": str(seq)})
 
+
+def _command_routes(r: APIRouter) -> None:
     @r.post("/ui/api/plan")
     async def plan(request: Request, state: StateDep, top_k: int = 5):
         return await _plan(request, state, False, max(1, min(50, top_k)))
@@ -219,6 +228,8 @@ def router() -> APIRouter:
             raise _zenoh_error(exc) from None
         return {"sent": "stop"}
 
+
+def _state_routes(r: APIRouter) -> None:
     @r.get("/ui/api/state")
     async def cell_state(request: Request, state: StateDep):
         try:
@@ -276,8 +287,6 @@ def router() -> APIRouter:
 
         return StreamingResponse(stream(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
-
-    return r
 
 
 def install(app) -> None:
