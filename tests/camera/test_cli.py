@@ -17,7 +17,7 @@ from fsg.camera.board import BoardSpec, render_view
 from fsg.camera.calibration import board_pose, pose_difference, read_calibration
 from fsg.frames import decode_frame
 
-from .conftest import client_session, endpoint, query_frame, wait_until
+from .helpers import client_session, endpoint, query_frame, wait_until
 from .test_calibration import INTR, camera_pose
 
 FSG = [sys.executable, "-m", "fsg.cli"]
@@ -75,7 +75,7 @@ def test_export_replay_and_record(generated_data, tmp_path):
     from fsg.camera.node import CameraNode
     from fsg.camera.replay import ReplaySource, read_frame_dir
 
-    from .conftest import node_conf
+    from .helpers import node_conf
     ep = endpoint()
     with CameraNode(ReplaySource(out), "cell1", "sim0", node_conf(ep)) as node:
         assert node.wait_streaming(10.0)

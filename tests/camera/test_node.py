@@ -15,7 +15,7 @@ from fsg.camera.source import CameraInputError
 from fsg.frames import decode_frame
 from fsg.keys import camera_liveliness
 
-from .conftest import client_session, endpoint, node_conf, query_frame, wait_until
+from .helpers import client_session, endpoint, node_conf, query_frame, wait_until
 
 
 def _alive(session, cell, cam) -> bool:

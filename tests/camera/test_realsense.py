@@ -17,7 +17,7 @@ from fsg.frames import decode_frame
 from fsg.keys import camera_liveliness
 
 from . import fake_realsense as fake
-from .conftest import client_session, endpoint, node_conf, query_frame, wait_until
+from .helpers import client_session, endpoint, node_conf, query_frame, wait_until
 
 # (class name, methods) of pyrealsense2 that fsg.camera.realsense calls; "__init__" = the constructor
 USED = {

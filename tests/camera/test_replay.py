@@ -11,7 +11,7 @@ import pytest
 from fsg.camera.replay import ReplaySource, export_dataset, list_frames, read_frame_dir, write_frame
 from fsg.camera.source import CameraInputError, FrameSource
 
-from .conftest import synthetic_frames
+from .helpers import synthetic_frames
 
 
 def test_write_then_read_round_trips_every_field(tmp_path):

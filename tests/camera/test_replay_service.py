@@ -26,7 +26,7 @@ def test_replayed_frames_get_grasps_from_the_service(generated_data, tmp_path):
     from fsg_inference.server_thread import ServerThread
     from fsg_inference.settings import Settings
 
-    from .conftest import endpoint, node_conf
+    from .helpers import endpoint, node_conf
 
     rep = tmp_path / "rep"
     export_dataset(generated_data, rep, limit=1, fps=5)

@@ -8,7 +8,7 @@ import time
 
 from fsg.cli import build_parser
 
-from .conftest import family_spec, place, truth_plan
+from .helpers import family_spec, place, truth_plan
 
 
 def test_commands_are_registered():

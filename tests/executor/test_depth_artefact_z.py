@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from fsg.schemas import GraspPlan, PlanGrasp
 
-from .conftest import family_spec, place, truth_plan
+from .helpers import family_spec, place, truth_plan
 
 
 def test_spike_below_table_rejects_plain_plan_but_not_primitive_plan(cell):

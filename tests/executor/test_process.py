@@ -11,7 +11,7 @@ import time
 import pytest
 from fsg.schemas import FrameInfo, GraspPlan, JobState, PlanGrasp, PlanHeights
 
-from .conftest import free_port
+from .helpers import free_port
 
 
 def _start(port: int, journal, executor_id="proc1"):

@@ -8,7 +8,7 @@ import time
 import pytest
 from fsg_executor.adapters.base import AdapterError, MotionInterrupted, SafetyState, TcpPose
 
-from .conftest import family_spec, place
+from .helpers import family_spec, place
 
 
 @pytest.fixture(scope="module")

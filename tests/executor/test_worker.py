@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fsg.schemas import GraspPlan, JobState, PlanGrasp, StatusEvent, dumps
 
-from .conftest import Cell, family_spec, place, truth_plan
+from .helpers import Cell, family_spec, place, truth_plan
 
 FULL = ["accepted", "moving", "approaching", "closing", "lifting", "placing", "succeeded"]
 

@@ -7,7 +7,7 @@ import numpy as np
 from fsg.geometry import GraspRectangle, width_px_to_m
 from fsg.sim.labels import LabelConfig, label_to_world, scene_grasps
 
-from .conftest import place, spec_of
+from .helpers import place, spec_of
 
 
 def test_labels_cover_the_object_with_valid_rectangles(world):

@@ -5,7 +5,7 @@ import pytest
 from fsg.sim.sensor import SensorConfig, fuzzy_depth
 from fsg.sim.stats import highest_point
 
-from .conftest import place, spec_of
+from .helpers import place, spec_of
 
 
 def _errors(frame, b):
