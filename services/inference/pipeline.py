@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
 from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
-from fsg.preprocess import PreprocessError, TemporalFilter, ensure_plane, normalise_input, view_depth
+from fsg.preprocess import PreprocessError, TemporalFilter, ensure_plane, normalise_input, view_depth_filled
 from fsg.schemas import (
     CameraInfo,
     FrameInfo,
@@ -233,7 +233,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
                 d = depth
                 plane = _plane(cam, d, k)
             view = network_view(k, plane, size, card_resolution(card.input), roi_xy=xy)
-            _, filled = view_depth(d, view)
+            filled = view_depth_filled(d, view)  # the view's source window only
         except (PreprocessError, ViewError) as exc:
             raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
     finally:

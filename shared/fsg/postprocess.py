@@ -92,6 +92,19 @@ def _window(a: np.ndarray, x: int, y: int, r: int) -> np.ndarray:
     return a[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1]
 
 
+def _median(a: np.ndarray) -> float:
+    """np.median of a small window, the same value (NaN if any is NaN; the mean of the two middle
+    values, in the array's dtype, for an even count) without np.median's per-call overhead."""
+    s = np.sort(a, axis=None)
+    n = s.size
+    if n == 0 or s[-1] != s[-1]:  # empty, or a NaN (sorted last)
+        return float(np.median(a))
+    if n % 2:
+        return float(s[n // 2])
+    mid = s[n // 2 - 1:n // 2 + 1]
+    return float(mid.mean())
+
+
 def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = None) -> list[CropGrasp]:
     """Ranked distinct grasps of a crop (paper Eq. 5-6, smoothed Q + connected components)."""
     if top_k < 1:
@@ -106,11 +119,16 @@ def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = No
     maxima = (qs >= dil * (1.0 - float(cfg["plateau_rel"]))) & (qs > float(cfg["threshold"]))
     candidates: list[tuple[float, int, int]] = []
     if maxima.any():
-        n, labels, _, centroids = cv2.connectedComponentsWithStats(maxima.astype(np.uint8), connectivity=8)
+        n, labels = cv2.connectedComponents(maxima.view(np.uint8), connectivity=8)
         ys, xs = np.nonzero(maxima)  # member pixels only: per-component work stays O(maxima)
         lab_of = labels[ys, xs]
         best = np.zeros(n, np.float32)
         np.maximum.at(best, lab_of, qs[ys, xs])
+        # centroids as connectedComponentsWithStats gives them: exact integer sums / area, in float64
+        area = np.bincount(lab_of, minlength=n)
+        with np.errstate(invalid="ignore", divide="ignore"):  # label 0 (background) has no member here
+            centroids = np.stack([np.bincount(lab_of, weights=xs, minlength=n) / area,
+                                  np.bincount(lab_of, weights=ys, minlength=n) / area], axis=1)
         for lab in range(1, n):
             cx, cy = centroids[lab]
             xi, yi = int(round(cx)), int(round(cy))
@@ -134,10 +152,9 @@ def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = No
         c = float(_window(maps.cos2, x, y, 2).mean())
         s = float(_window(maps.sin2, x, y, 2).mean())
         angle = 0.5 * math.atan2(s, c)
-        width = float(np.median(_window(maps.width_px, x, y, 1)))
-        h = float(np.median(_window(maps.height_m, x, y, 2))) if maps.height_m is not None else float("nan")
-        hs = float(np.median(_window(maps.height_sigma_m, x, y, 2))) if maps.height_sigma_m is not None \
-            else float("nan")
+        width = _median(_window(maps.width_px, x, y, 1))
+        h = _median(_window(maps.height_m, x, y, 2)) if maps.height_m is not None else float("nan")
+        hs = _median(_window(maps.height_sigma_m, x, y, 2)) if maps.height_sigma_m is not None else float("nan")
         out.append(CropGrasp(PixelGrasp(float(x), float(y), angle, max(width, 1.0),
                                         float(np.clip(quality, 0.0, 1.0))), h, hs))
     return out
@@ -178,7 +195,7 @@ def rank_grasps(maps: GraspMaps, view: NetworkView, depth_view: np.ndarray, plan
     results = []
     for rank, cg in enumerate(detect_grasps(maps, top_k, postprocess), start=1):
         g = cg.grasp
-        z = float(np.median(_window(depth_view, int(g.x), int(g.y), 1)))
+        z = _median(_window(depth_view, int(g.x), int(g.y), 1))
         full = view.grasp_to_source(g, z) if z > 0 else view.grasp_to_source(g, view.camera_height_m)
         d_t = float(plane.depth_at(view.source, full.x, full.y))
         h_meas = float(plane.height_of(vcam_source.pixel_to_world(g.x, g.y, z))) if z > 0 else float("nan")

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from .geometry import CameraIntrinsics, GeometryError, TablePlane
-from .view import NetworkView
+from .view import WINDOW_MARGIN, NetworkView
 
 INPUT_SIZE = 300
 DEFAULT_INPUT_SPEC = {
@@ -78,13 +78,14 @@ def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float
     else:
         a[prev] = link * c
         e[prev] = a[prev] * diff
-    s = 1
-    while s < min(span, n):
+    s, last = 1, min(span, n)
+    while s < last:
         near, far = _axis_slice(axis, s, None), _axis_slice(axis, None, n - s)
         if reverse:
             near, far = far, near
         e[near] += a[near] * e[far]
-        a[near] *= a[far]
+        if 2 * s < last:  # the last step's weights are never read
+            a[near] *= a[far]
         s *= 2
     e += y
     return e
@@ -128,11 +129,16 @@ class TemporalFilter:
             self._age = np.where(valid, 0, self.persistence + 1).astype(np.int32)
             return self._state.copy()
         prev, prev_ok = self._state, self._age <= self.persistence
-        blend = valid & prev_ok & (np.abs(d - prev) < self.delta)
-        out = np.where(valid, d, 0).astype(np.float32)
-        out[blend] = self.alpha * d[blend] + (1 - self.alpha) * prev[blend]
-        hold = ~valid & prev_ok
-        out[hold] = prev[hold]
+        # Whole-frame arithmetic and masked copies instead of gathers and scatters through boolean
+        # indices: the same values per pixel (the blend computed everywhere, kept where it applies).
+        blend = np.abs(d - prev) < self.delta
+        blend &= valid
+        blend &= prev_ok
+        out = np.where(valid, d, np.float32(0)).astype(np.float32, copy=False)
+        np.copyto(out, self.alpha * d + (1 - self.alpha) * prev, casting="same_kind", where=blend)
+        hold = np.invert(valid)
+        hold &= prev_ok
+        np.copyto(out, prev, where=hold)
         self._age = np.where(valid, 0, self._age + 1)
         self._state = out
         return out.copy()
@@ -262,10 +268,13 @@ class FilterConfig:
     temporal_delta: float = 0.02
 
 
-def _checked_depth(depth_m: np.ndarray) -> np.ndarray:
+def _checked_depth(depth_m: np.ndarray, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """float32 (H, W) depth; PreprocessError without a valid pixel (looked for in `box` first)."""
     d = np.asarray(depth_m, dtype=np.float32)
     if d.ndim != 2:
         raise PreprocessError(f"depth must be 2-D, got shape {d.shape}", "depth")
+    if box is not None and _valid(d[box[1]:box[3], box[0]:box[2]]).any():
+        return d
     if not _valid(d).any():
         raise PreprocessError("depth image has no valid pixel", "depth")
     return d
@@ -293,7 +302,31 @@ def view_depth(depth_m: np.ndarray, view: NetworkView, filters: FilterConfig = F
     The spatial filter runs where the view sees the image plus `filter_margin` px (all it can
     influence there)."""
     filtered = filter_depth(depth_m, view.source_bbox(filter_margin), filters, temporal)
-    return filtered, inpaint_depth(view.warp_depth(filtered))
+    if filtered.shape != (view.source.height, view.source.width):  # not the view's image: warp it whole
+        return filtered, inpaint_depth(view.warp_depth(filtered))
+    x0, y0, x1, y1 = box = view.source_bbox(max(filter_margin, WINDOW_MARGIN))
+    return filtered, inpaint_depth(view.warp_depth(filtered[y0:y1, x0:x1], box))
+
+
+def view_depth_filled(depth_m: np.ndarray, view: NetworkView, filters: FilterConfig = FilterConfig(),
+                      temporal: TemporalFilter | None = None, filter_margin: int = 8) -> np.ndarray:
+    """The filled view depth of `view_depth` alone (what the service needs), the same array bit for
+    bit, from the view's source window only: the validity mask, the filter and the warp see that
+    window, never the whole frame (the temporal filter, when given, still takes the whole frame)."""
+    if np.shape(depth_m) != (view.source.height, view.source.width):  # not the view's image
+        return view_depth(depth_m, view, filters, temporal, filter_margin)[1]
+    x0, y0, x1, y1 = box = view.source_bbox(max(filter_margin, WINDOW_MARGIN))
+    d = _checked_depth(depth_m, box)
+    if temporal is not None:
+        d = temporal(d)
+    w = d[y0:y1, x0:x1]
+    win = np.where(_valid(w), w, np.float32(0)).astype(np.float32, copy=False)
+    if filters.spatial:
+        fx0, fy0, fx1, fy1 = view.source_bbox(filter_margin)
+        part = (slice(fy0 - y0, fy1 - y0), slice(fx0 - x0, fx1 - x0))
+        win[part] = spatial_filter(win[part], filters.spatial_alpha, filters.spatial_delta,
+                                   filters.spatial_iterations)
+    return inpaint_depth(view.warp_depth(win, box))
 
 
 def preprocess_view(rgb: np.ndarray | None, depth_m: np.ndarray, view: NetworkView, spec: dict | None = None,

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -38,6 +39,10 @@ DEFAULT_GROUND_RESOLUTION_M = 0.0014
 
 #: Largest angle (deg) between the source optical axis and the table normal that is rectified.
 MAX_TILT_DEG = 45.0
+
+#: The margin (px) around `NetworkView.source_bbox` that holds every source pixel a bilinear warp
+#: of the view reads (the 2 x 2 neighbours of each sample, whose position OpenCV rounds to 1/32 px).
+WINDOW_MARGIN = 2
 
 
 class ViewError(ValueError):
@@ -83,10 +88,19 @@ class NetworkView:
     def K(self) -> np.ndarray:
         return self.intrinsics.K
 
-    @property
+    @cached_property
     def H_vs(self) -> np.ndarray:
-        """Homography source pixel -> view pixel (3, 3)."""
-        return self.K @ self.R_sv.T @ np.linalg.inv(self.source.K)
+        """Homography source pixel -> view pixel (3, 3); computed once per view (read-only)."""
+        H = self.K @ self.R_sv.T @ np.linalg.inv(self.source.K)
+        H.flags.writeable = False
+        return H
+
+    @cached_property
+    def H_sv(self) -> np.ndarray:
+        """Homography view pixel -> source pixel (3, 3): the inverse of H_vs, computed once."""
+        H = np.linalg.inv(self.H_vs)
+        H.flags.writeable = False
+        return H
 
     @property
     def T_source_view(self) -> np.ndarray:
@@ -104,7 +118,7 @@ class NetworkView:
         return _apply_h(self.H_vs, u, v)
 
     def view_to_source(self, u, v) -> tuple[np.ndarray, np.ndarray]:
-        return _apply_h(np.linalg.inv(self.H_vs), u, v)
+        return _apply_h(self.H_sv, u, v)
 
     def source_bbox(self, margin: int = 0) -> tuple[int, int, int, int]:
         """(x0, y0, x1, y1) source pixels holding the view (exclusive end), clipped to the image."""
@@ -118,10 +132,14 @@ class NetworkView:
         """(S, S) factor z_v / z_s per view pixel (1 for a plain crop)."""
         if self.is_crop:
             return np.ones((self.size, self.size), np.float32)
-        vv, uu = np.mgrid[0:self.size, 0:self.size].astype(np.float64)
-        r_sz = (self.R_sv[2, 0] * (uu - self.cx) / self.fx + self.R_sv[2, 1] * (vv - self.cy) / self.fy
-                + self.R_sv[2, 2])
-        return (1.0 / r_sz).astype(np.float32)
+        # r_sz(u, v) = R20 (u - cx) / fx + R21 (v - cy) / fy + R22, its two terms taken per column and
+        # per row and broadcast: each pixel gets the very float64 operations of the full-grid formula.
+        i = np.arange(self.size, dtype=np.float64)
+        col = self.R_sv[2, 0] * (i - self.cx) / self.fx
+        row = self.R_sv[2, 1] * (i - self.cy) / self.fy
+        r_sz = col[None, :] + row[:, None]
+        r_sz += self.R_sv[2, 2]
+        return np.divide(1.0, r_sz, out=r_sz).astype(np.float32)
 
     # ------------------------------------------------------------------ images
     def warp_image(self, image: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
@@ -131,22 +149,48 @@ class NetworkView:
         return cv2.warpPerspective(image, self.H_vs, (self.size, self.size), flags=interpolation,
                                    borderMode=cv2.BORDER_REPLICATE)
 
-    def warp_depth(self, depth_s: np.ndarray) -> np.ndarray:
+    def warp_depth(self, depth_s: np.ndarray, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Source depth (H, W, metres along the source axis, 0 = invalid) -> view depth (S, S,
         metres along the view axis, 0 = invalid). Invalid pixels never blend into valid ones:
         values and validity are resampled apart and a view pixel is valid where >= half of its
-        interpolation weight is."""
+        interpolation weight is.
+
+        box = (x0, y0, x1, y1): depth_s is only that window of the source image, which must hold
+        every pixel the view reads (`source_bbox(margin)` with margin >= WINDOW_MARGIN does): the
+        answer is the same, bit for bit, as from the whole image, but only the window is scanned."""
         d = np.asarray(depth_s, np.float32)
+        if box is not None:
+            x0, y0, x1, y1 = (int(b) for b in box)
+            if d.shape != (y1 - y0, x1 - x0):
+                raise ValueError(f"warp_depth: a window of shape {d.shape} for box {box}")
+        else:
+            x0, y0, (y1, x1) = 0, 0, d.shape
         if self.is_crop:
-            return np.ascontiguousarray(d[self.y0:self.y0 + self.size, self.x0:self.x0 + self.size])
-        valid = (np.isfinite(d) & (d > 0)).astype(np.float32)
-        num = cv2.warpPerspective(np.where(valid > 0, d, 0).astype(np.float32), self.H_vs, (self.size, self.size),
-                                  flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        den = cv2.warpPerspective(valid, self.H_vs, (self.size, self.size), flags=cv2.INTER_LINEAR,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            if not (x0 <= self.x0 and y0 <= self.y0 and self.x0 + self.size <= x1 and self.y0 + self.size <= y1):
+                raise ValueError(f"warp_depth: box {box} does not hold the {self.size} px crop at ({self.x0}, {self.y0})")
+            return np.ascontiguousarray(d[self.y0 - y0:self.y0 - y0 + self.size, self.x0 - x0:self.x0 - x0 + self.size])
+        ok = np.isfinite(d)
+        ok &= d > 0
+        if box is None:
+            num, den = np.where(ok, d, np.float32(0)), ok.astype(np.float32)
+        else:  # zero canvases of the image's size: the warp reads their window only (the view's pixels)
+            k = self.source
+            num = np.zeros((k.height, k.width), np.float32)
+            den = np.zeros((k.height, k.width), np.float32)
+            np.copyto(num[y0:y1, x0:x1], d, where=ok)
+            den[y0:y1, x0:x1] = ok
+        size = (self.size, self.size)
+        num = cv2.warpPerspective(num, self.H_vs, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                  borderValue=0)
+        den = cv2.warpPerspective(den, self.H_vs, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                  borderValue=0)
+        half = den >= 0.5
         with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.where(den >= 0.5, num / np.maximum(den, 1e-6), 0).astype(np.float32)
-        return z * self.depth_factor()
+            np.maximum(den, np.float32(1e-6), out=den)
+            np.divide(num, den, out=num)
+        num[~half] = 0
+        num *= self.depth_factor()
+        return num
 
     def table_height_map(self, plane: TablePlane, depth_v: np.ndarray) -> np.ndarray:
         """Height (m) above the table of every view pixel's point at view depth depth_v (S, S)."""
