@@ -205,8 +205,8 @@ def inpaint_depth(depth: np.ndarray, radius: int = 1) -> np.ndarray:
     dp = cv2.copyMakeBorder(np.where(invalid, 0, d), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
     mask = cv2.copyMakeBorder(invalid.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
     scale = float(np.abs(dp).max())
-    out = cv2.inpaint((dp / scale).astype(np.float32), mask, radius, cv2.INPAINT_NS)
-    return (out[1:-1, 1:-1] * scale).astype(np.float32)
+    out = cv2.inpaint((dp / scale).astype(np.float32, copy=False), mask, radius, cv2.INPAINT_NS)
+    return (out[1:-1, 1:-1] * scale).astype(np.float32, copy=False)
 
 
 # ----------------------------------------------------------------------------- normalisation
@@ -222,18 +222,27 @@ def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None
     norm = spec.get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
     clip = float(norm.get("depth_clip", 1.0))
     d = np.asarray(depth, dtype=np.float32)
-    dn = np.clip(d - np.float32(d.mean()), -clip, clip).astype(np.float32, copy=False)
-    planes = {"depth": dn}
+    depth_mean = np.float32(d.mean())
     if any(c in ("r", "g", "b") for c in channels):
         if rgb is None:
             raise PreprocessError("this model needs an RGB image", "rgb")
         c = np.asarray(rgb)
-        mean = float(c.mean(dtype=np.float64)) / 255.0
-        planar = np.moveaxis(c, -1, 0).astype(np.float32)  # (3, S, S), one copy
-        planar *= np.float32(1.0 / 255.0)
-        planar -= np.float32(mean)
-        planes.update(r=planar[0], g=planar[1], b=planar[2])
-    return np.stack([planes[name] for name in channels], axis=0)
+        mean = np.float32(float(c.mean(dtype=np.float64)) / 255.0)
+    unknown = [name for name in channels if name not in ("depth", "r", "g", "b")]
+    if unknown:
+        raise KeyError(unknown[0])
+    # Each channel is written once, straight into the network input (no per-plane arrays stacked).
+    out = np.empty((len(channels), *d.shape), np.float32)
+    for i, name in enumerate(channels):
+        plane = out[i]
+        if name == "depth":
+            np.subtract(d, depth_mean, out=plane)
+            np.clip(plane, -clip, clip, out=plane)
+        else:
+            plane[...] = c[..., "rgb".index(name)]  # uint8 -> float32, exact
+            plane *= np.float32(1.0 / 255.0)
+            plane -= mean
+    return out
 
 
 # ----------------------------------------------------------------------------- whole pipeline

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 from fsg.geometry import PixelGrasp, TablePlane, pixel_grasp_to_world, wrap_angle
 from fsg.postprocess import DEFAULT_POSTPROCESS, CropGrasp, GraspMaps, RankedGrasp
-from fsg.preprocess import FilterConfig, PreprocessError, inpaint_depth
+from fsg.preprocess import FilterConfig, PreprocessError
 from fsg.primitives import HandConstants, select_primitive
 from fsg.view import NetworkView
 
@@ -106,7 +106,7 @@ def filter_depth(depth_m, box=None, filters=FilterConfig(), temporal=None):
 
 def view_depth(depth_m, view, filters=FilterConfig(), temporal=None, filter_margin=8):
     filtered = filter_depth(depth_m, view.source_bbox(filter_margin), filters, temporal)
-    return filtered, inpaint_depth(warp_depth(view, filtered))
+    return filtered, inpaint(warp_depth(view, filtered))
 
 
 # ----------------------------------------------------------------------------- fsg.view
@@ -250,3 +250,39 @@ def decode_depth_png(data: bytes, depth_scale: float) -> np.ndarray:
     depth = img.astype(np.float32)
     depth *= np.float32(depth_scale)
     return depth
+
+
+def normalise_input(rgb, depth, spec=None):
+    from fsg.preprocess import DEFAULT_INPUT_SPEC
+
+    spec = spec or DEFAULT_INPUT_SPEC
+    channels = spec.get("channels", DEFAULT_INPUT_SPEC["channels"])
+    norm = spec.get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
+    clip = float(norm.get("depth_clip", 1.0))
+    d = np.asarray(depth, dtype=np.float32)
+    dn = np.clip(d - np.float32(d.mean()), -clip, clip).astype(np.float32, copy=False)
+    planes = {"depth": dn}
+    if any(c in ("r", "g", "b") for c in channels):
+        if rgb is None:
+            raise PreprocessError("this model needs an RGB image", "rgb")
+        c = np.asarray(rgb)
+        mean = float(c.mean(dtype=np.float64)) / 255.0
+        planar = np.moveaxis(c, -1, 0).astype(np.float32)
+        planar *= np.float32(1.0 / 255.0)
+        planar -= np.float32(mean)
+        planes.update(r=planar[0], g=planar[1], b=planar[2])
+    return np.stack([planes[name] for name in channels], axis=0)
+
+
+def inpaint(depth, radius=1):
+    d = np.asarray(depth, dtype=np.float32)
+    invalid = ~_valid(d)
+    if invalid.all():
+        raise PreprocessError("depth has no valid pixel in the crop", "depth")
+    if not invalid.any():
+        return d.copy()
+    dp = cv2.copyMakeBorder(np.where(invalid, 0, d), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
+    mask = cv2.copyMakeBorder(invalid.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
+    scale = float(np.abs(dp).max())
+    out = cv2.inpaint((dp / scale).astype(np.float32), mask, radius, cv2.INPAINT_NS)
+    return (out[1:-1, 1:-1] * scale).astype(np.float32)

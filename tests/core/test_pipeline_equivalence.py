@@ -17,6 +17,7 @@ from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasp
 from fsg.preprocess import (
     PreprocessError,
     TemporalFilter,
+    inpaint_depth,
     normalise_input,
     preprocess_view,
     spatial_filter,
@@ -121,7 +122,29 @@ def test_training_input_is_the_old_one_bit_for_bit(frames):
                 pre = preprocess_view(fr["rgb"], fr["depth"], view, spec)
                 rgb = view.warp_image(fr["rgb"]) if spec is None else None
                 assert same(pre.depth_filled, filled)
-                assert same(pre.net_input, normalise_input(rgb, filled, spec))
+                assert same(pre.net_input, ref.normalise_input(rgb, filled, spec))
+
+
+def test_normalisation_is_the_old_one_bit_for_bit(frames):
+    rng = np.random.default_rng(2)
+    rgb = rng.integers(0, 256, (300, 300, 3), dtype=np.uint8)
+    depth = (0.5 + rng.random((300, 300))).astype(np.float32)
+    specs = [None, {"channels": ["depth"]}, {"channels": ["b", "depth", "r"]},
+             {"channels": ["depth", "r", "g", "b"], "normalisation": {"depth_clip": 0.01}},
+             {"channels": ["depth", "depth"]}]
+    for spec in specs:
+        for img in (rgb, rgb.astype(np.float64) * 0.9, np.dstack([rgb, rgb[..., :1]])):
+            assert same(normalise_input(img, depth, spec), ref.normalise_input(img, depth, spec))
+        assert same(normalise_input(rgb, depth.astype(np.float64), spec),
+                    ref.normalise_input(rgb, depth.astype(np.float64), spec))
+    with pytest.raises(PreprocessError, match="needs an RGB image"):
+        normalise_input(None, depth)
+    with pytest.raises(KeyError):
+        normalise_input(rgb, depth, {"channels": ["depth", "nir"]})
+    for fr in frames:  # inpainting of real holes
+        view = network_view(fr["k"], fr["fitted"], 300, RES)
+        warped = ref.warp_depth(view, fr["depth"])
+        assert same(inpaint_depth(warped), ref.inpaint(warped))
 
 
 def test_awkward_depth_gives_the_same_bits_and_errors():
