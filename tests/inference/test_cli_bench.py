@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import httpx
+import numpy as np
 from conftest import files_for, free_port
 from fsg.net import wait_http
 
@@ -60,5 +61,29 @@ def test_bench_serve_small(models_dir, tmp_path):
     assert set(saved["targets"]) == set(bench.TARGETS)
     assert saved["targets"]["c1_p50_over_bare_cpu_fp32"]["value"] > 0
     assert saved["targets"]["c4_requests_per_s"]["value"] is None  # concurrency 4 was not run
+    for lv in saved["levels"]:  # each level beside each bare session
+        assert set(lv["p50_over_bare"]) == set(saved["bare_sessions_ms"])
+        assert lv["p50_over_bare"]["cpu-fp32"] == lv["p50"] / saved["bare_sessions_ms"]["cpu-fp32"]["p50"]
+    assert all(b["requests_per_s"] > 0 for b in saved["bare_sessions_ms"].values())
+    assert saved["intra_op_threads"] == 1 and saved["server_processes"] == 1
     table = bench.format_table(res)
-    assert "bare onnxruntime session cpu-fp32" in table and "p50 at concurrency 1" in table
+    assert "bare session cpu-fp32" in table and "x cpu-fp32" in table and "p50 at concurrency 1" in table
+    assert table.count("POST /grasp, concurrency") == 2
+
+
+def test_bench_serve_two_processes_on_dataset_frames(models_dir, tmp_path):
+    """--processes 2 (uvicorn worker processes) answering frames of a dataset directory in turn."""
+    from conftest import D435, T_WORLD_CAMERA, box_scene
+    from fsg_tools.bench import serve_bench as bench
+
+    scenes = [box_scene(seed=i, box=(250 + 30 * i, 200, 320 + 30 * i, 260)) for i in range(3)]
+    np.savez(tmp_path / "shard_00000.npz", rgb=np.stack([r for r, _ in scenes]),
+             depth=np.stack([d for _, d in scenes]),
+             intrinsics=np.array([[D435["fx"], D435["fy"], D435["cx"], D435["cy"]]] * 3),
+             T_world_camera=np.array([T_WORLD_CAMERA] * 3, float))
+    assert len(bench.dataset_frames(tmp_path, 2)) == 2 and len(bench.dataset_frames(tmp_path, 10)) == 3
+    res = bench.run(models_dir, "ggcnn2-depth", requests=6, seed=1, concurrencies=(2,), threads=1, workers=1,
+                    processes=2, data=tmp_path, frames=3, show=False)
+    (lv,) = res["levels"]
+    assert lv["n"] == 6 and not lv["errors"] and res["server_processes"] == 2
+    assert res["frame"].startswith(f"3 scenes of {tmp_path} (640x480")

@@ -87,8 +87,15 @@ def register(sub) -> None:
     _common(s, "bench-results/serve_bench.json")
     s.add_argument("--requests", type=int, default=FULL["serve_requests"])
     s.add_argument("--model", default="fsg")
-    s.add_argument("--threads", type=int, default=0, help="the service's intra-op threads (0 = default)")
-    s.add_argument("--workers", type=int, default=1, help="the service's worker threads")
+    s.add_argument("--threads", type=int, default=None,
+                   help="the service's intra-op threads (0 = onnxruntime's default; default: the service's, "
+                        "FSG_INTRA_OP_THREADS)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="the service's worker threads (default: the service's, FSG_WORKERS)")
+    s.add_argument("--processes", type=int, default=1, help="uvicorn worker processes of the service")
+    s.add_argument("--data", default=None,
+                   help="send the first --frames scenes of this dataset directory (default: a synthetic frame)")
+    s.add_argument("--frames", type=int, default=10)
     s.add_argument("--concurrency", type=int, nargs="+", default=[1, 2, 4, 8])
     add_runtime_args(s, "auto", "auto")
     s.set_defaults(func=_serve)
@@ -171,7 +178,8 @@ def _serve(args) -> int:
                                 seed=args.seed, requests=args.requests, models_dir=args.models,
                                 model=args.model, threads=args.threads, workers=args.workers,
                                 concurrencies=args.concurrency, provider=args.provider,
-                                precision=args.precision) or 0)
+                                precision=args.precision, processes=args.processes, data=args.data,
+                                frames=args.frames) or 0)
 
 
 def _ood(out: Path, models_dir: str, scenes: int) -> None:
@@ -196,8 +204,8 @@ def _all(args) -> int:
               eval_scenes=20 if args.reduced else 100, ood_data=None, write_cards=False, provider=None,
               precision=None))
     _serve(ns(json=str(out / "serve_bench.json"), seed=args.seed, requests=cfg["serve_requests"],
-              models=args.models, out=args.out, model="fsg", threads=0, workers=1, concurrency=[1, 2, 4, 8],
-              provider="auto", precision="auto"))
+              models=args.models, out=args.out, model="fsg", threads=None, workers=None, concurrency=[1, 2, 4, 8],
+              provider="auto", precision="auto", processes=1, data=None, frames=10))
     _ood(out, args.models, scenes=10 if args.reduced else 100)
     objects = None
     if args.reduced:

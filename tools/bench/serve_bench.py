@@ -3,12 +3,16 @@ to bare onnxruntime sessions of the same model measured in the same run: the CPU
 OpenVINO in bf16 (where it starts) and the runtime the service runs on.
 
 The service runs in its own process (uvicorn on a free loopback port, like production) with the
-given provider / precision / intra-op threads / workers; the client uses one keep-alive httpx
-connection per concurrent caller. Frame: a synthetic 640 x 480 box-on-table scene (seeded), sent
-as PNG RGB + 16-bit PNG depth. Without models/<model>.onnx a random-weight model is exported
-(needs torch) and the result says so. Times in milliseconds. Targets (`TARGETS`): p50 at
-concurrency 1 <= 0.6 x the bare CPU fp32 session and <= 1.5 x the bare OpenVINO bf16 session;
->= 60 requests/s at concurrency 4 with p99 <= 3 x its p50.
+given provider / precision / intra-op threads / workers (threads of the request pool) / processes
+(uvicorn worker processes, each with its own models, queue and stream state); the client uses one
+keep-alive httpx connection per concurrent caller, in this process (its CPU time is the machine's
+too). Frames: a synthetic 640 x 480 box-on-table scene (seeded), or with `data` the first
+`frames` scenes of a dataset directory (`fsg data generate`'s shards: rendered RGB-D, their
+intrinsics and camera pose, no table plane, so the service fits one per request), sent in turn as
+PNG RGB + 16-bit PNG depth. Without models/<model>.onnx a random-weight model is exported (needs
+torch) and the result says so. Times in milliseconds. Targets (`TARGETS`): p50 at concurrency 1
+<= 0.6 x the bare CPU fp32 session and <= 1.5 x the bare OpenVINO bf16 session; >= 60 requests/s
+at concurrency 4 with p99 <= 3 x its p50.
 """
 
 from __future__ import annotations
@@ -56,15 +60,36 @@ def multipart_body(files: dict, boundary: str = "fsgbenchboundary7d3c") -> tuple
     return bytes(out), f"multipart/form-data; boundary={boundary}"
 
 
-def encode_request(rgb: np.ndarray, depth: np.ndarray) -> dict:
+D435_CAMERA = {"fx": 609.7, "fy": 608.6, "cx": 324.0, "cy": 227.5, "depth_scale": 0.001}
+
+
+def encode_request(rgb: np.ndarray, depth: np.ndarray, camera: dict | None = None) -> dict:
     import cv2
 
     rgb_png = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
     depth_png = cv2.imencode(".png", np.round(depth * 1000).astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
-    cam = {"fx": 609.7, "fy": 608.6, "cx": 324.0, "cy": 227.5, "depth_scale": 0.001}
+    cam = camera or D435_CAMERA
     return {"rgb": ("rgb.png", rgb_png.tobytes(), "image/png"),
             "depth": ("depth.png", depth_png.tobytes(), "image/png"),
             "camera": ("camera.json", json.dumps(cam), "application/json")}
+
+
+def dataset_frames(path: str | Path, n: int) -> list[tuple[np.ndarray, np.ndarray, dict]]:
+    """The first `n` scenes (rgb, depth m, camera JSON with intrinsics and pose) of a dataset directory."""
+    shards = sorted(p for p in Path(path).glob("shard_*.npz") if not p.name.endswith(".tmp.npz"))
+    if not shards:
+        raise SystemExit(f"fsg bench serve: {path} holds no shard_*.npz (a directory of fsg data generate)")
+    out = []
+    for shard in shards:
+        with np.load(shard) as z:
+            for i in range(len(z["depth"])):
+                fx, fy, cx, cy = (float(v) for v in z["intrinsics"][i])
+                cam = {"fx": fx, "fy": fy, "cx": cx, "cy": cy, "depth_scale": 0.001,
+                       "T_world_camera": np.asarray(z["T_world_camera"][i], float).tolist()}
+                out.append((z["rgb"][i], z["depth"][i], cam))
+                if len(out) == n:
+                    return out
+    return out
 
 
 def ensure_model(models_dir: Path, model: str, seed: int) -> tuple[Path, bool]:
@@ -109,22 +134,24 @@ def _pct(a: list[float]) -> dict:
             "p99": float(np.percentile(v, 99)), "mean": float(v.mean()), "n": int(v.size)}
 
 
-def run_level(url: str, files: dict, params: dict, concurrency: int, requests: int) -> dict:
-    """`requests` POST /grasp split over `concurrency` callers; client-side latency (ms)."""
+def run_level(url: str, files: dict | list[dict], params: dict, concurrency: int, requests: int) -> dict:
+    """`requests` POST /grasp split over `concurrency` callers, each sending the frames of `files`
+    in turn (one dict of parts, or a list of them); client-side latency (ms)."""
     import httpx
 
-    body, ctype = multipart_body(files)
-    headers = {"content-type": ctype}
+    bodies = [multipart_body(f) for f in (files if isinstance(files, list) else [files])]
+    headers = {"content-type": bodies[0][1]}  # one boundary for all
     lat: list[float] = []
     server_t: list[dict] = []
     errors: dict[str, int] = {}
     lock = threading.Lock()
     per = [requests // concurrency + (1 if i < requests % concurrency else 0) for i in range(concurrency)]
 
-    def caller(n: int):
+    def caller(n: int, first: int):
         with httpx.Client(base_url=url, timeout=120) as c:
-            c.post("/grasp", content=body, headers=headers, params=params)  # connect + warm this connection
-            for _ in range(n):
+            c.post("/grasp", content=bodies[0][0], headers=headers, params=params)  # connect + warm this connection
+            for j in range(n):
+                body = bodies[(first + j) % len(bodies)][0]
                 t = time.perf_counter()
                 r = c.post("/grasp", content=body, headers=headers, params=params)
                 dt = (time.perf_counter() - t) * 1e3
@@ -136,7 +163,7 @@ def run_level(url: str, files: dict, params: dict, concurrency: int, requests: i
                         errors[str(r.status_code)] = errors.get(str(r.status_code), 0) + 1
 
     t0 = time.perf_counter()
-    ts = [threading.Thread(target=caller, args=(n,)) for n in per if n > 0]
+    ts = [threading.Thread(target=caller, args=(n, i)) for i, n in enumerate(per) if n > 0]
     for t in ts:
         t.start()
     for t in ts:
@@ -150,17 +177,20 @@ def run_level(url: str, files: dict, params: dict, concurrency: int, requests: i
 class ServiceProcess:
     """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
 
-    def __init__(self, models_dir: Path, model: str, threads: int, workers: int, queue: int,
-                 provider: str = "auto", precision: str = "auto"):
+    def __init__(self, models_dir: Path, model: str, threads: int | None, workers: int | None, queue: int,
+                 provider: str = "auto", precision: str = "auto", processes: int = 1):
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model,
-               "FSG_INTRA_OP_THREADS": str(threads), "FSG_WORKERS": str(workers), "FSG_QUEUE_SIZE": str(queue),
+        env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model, "FSG_QUEUE_SIZE": str(queue),
                "FSG_PROVIDER": provider, "FSG_PRECISION": precision,
                "FSG_EXECUTE_ENABLED": "false", "FSG_LOG_LEVEL": "WARNING", "FSG_DEFAULT_MODEL": model}
+        for key, v in (("FSG_INTRA_OP_THREADS", threads), ("FSG_WORKERS", workers)):  # None: the service's default
+            if v is not None:
+                env[key] = str(v)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "uvicorn", "--factory", "fsg_inference.app:create_app", "--host", "127.0.0.1",
-             "--port", str(self.port), "--log-level", "warning", "--no-access-log"], env=env)
+             "--port", str(self.port), "--log-level", "warning", "--no-access-log",
+             *(["--workers", str(processes)] if processes > 1 else [])], env=env)
 
     def wait_ready(self, timeout: float = 120) -> None:
         wait_http(self.url + "/readyz", timeout, proc=self.proc)
@@ -174,22 +204,30 @@ class ServiceProcess:
 
 
 def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 200, seed: int = 0,
-        concurrencies=(1, 2, 4, 8), threads: int = 0, workers: int = 1, url: str | None = None,
-        json_path: str | None = None, show: bool = True, provider: str = "auto", precision: str = "auto") -> dict:
+        concurrencies=(1, 2, 4, 8), threads: int | None = None, workers: int | None = None, url: str | None = None,
+        json_path: str | None = None, show: bool = True, provider: str = "auto", precision: str = "auto",
+        processes: int = 1, data: str | Path | None = None, frames: int = 10) -> dict:
+    """threads / workers None: the service's defaults (fsg_inference.settings, FSG_* of this environment)."""
     import logging
 
     import httpx
+    from fsg_inference.settings import Settings
     from tqdm import tqdm
+
+    defaults = Settings(execute_enabled=False)
+    threads = defaults.intra_op_threads if threads is None else threads
+    workers = defaults.workers if workers is None else workers
 
     logging.getLogger("httpx").setLevel(logging.WARNING)  # no log line per request in the measured loop
     mdir, random_weights = ensure_model(Path(models_dir), model, seed)
     card = json.loads((mdir / f"{model}.json").read_text())
-    rgb, depth = synthetic_frame(seed)
-    files = encode_request(rgb, depth)
+    scenes = dataset_frames(data, frames) if data else [(*synthetic_frame(seed), None)]
+    rgb, depth = scenes[0][:2]  # the bare sessions' input
+    files = [encode_request(r, d, cam) for r, d, cam in scenes]
     params = {"model": model, "top_k": 5}
     svc = None
     if url is None:
-        svc = ServiceProcess(mdir, model, threads, workers, max(concurrencies) * 2, provider, precision)
+        svc = ServiceProcess(mdir, model, threads, workers, max(concurrencies) * 2, provider, precision, processes)
         url = svc.url
     onnx, n_bare = mdir / f"{model}.onnx", max(20, requests // 4)
     bare: dict[str, list[float]] = {}
@@ -212,13 +250,19 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     finally:
         if svc:
             svc.close()
-    bare_stats = {k: _pct(v) for k, v in bare.items()}
+    bare_stats = {k: {**_pct(v), "requests_per_s": 1000.0 / float(np.mean(v))} for k, v in bare.items()}
     service_rt = f"{served['provider']}-{served['precision']}"
+    for lv in levels:  # each level's p50 beside each bare session's
+        lv["p50_over_bare"] = {k: lv["p50"] / b["p50"] for k, b in bare_stats.items()} if lv["n"] else {}
+    frame = (f"{len(scenes)} scenes of {data} ({scenes[0][1].shape[1]}x{scenes[0][1].shape[0]}, poses, no table plane)"
+             if data else "640x480 synthetic box scene") + ", PNG rgb + 16-bit PNG depth"
     result = {
         "benchmark": "serve", "model": model, "random_weights": random_weights, "requests_per_level": requests,
-        "seed": seed, "intra_op_threads": threads, "server_workers": workers, "cpu_count": os.cpu_count(),
+        "seed": seed, "intra_op_threads": threads, "server_workers": workers, "server_processes": processes,
+        "openvino_streams": defaults.openvino_streams, "cpu_count": os.cpu_count(),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "provider": served["provider"], "precision": served["precision"],
-        "frame": "640x480 synthetic box scene, PNG rgb + 16-bit PNG depth", "url": url,
+        "frame": frame, "url": url,
         "bare_sessions_ms": bare_stats, "bare_session_ms": bare_stats[service_rt], "levels": levels,
     }
     c1 = next((lv for lv in levels if lv["concurrency"] == 1 and lv["n"]), None)
@@ -251,23 +295,30 @@ def check_targets(levels: list[dict], bare: dict[str, dict]) -> dict:
 
 
 def format_table(r: dict) -> str:
+    """The run as one table: the bare sessions, then POST /grasp at each concurrency, each p50 also
+    as a multiple of the bare CPU fp32 and the bare OpenVINO bf16 session's."""
+    bare = r["bare_sessions_ms"]
+    yard = [k for k in ("cpu-fp32", "openvino-bf16") if k in bare]
     lines = [f"POST /grasp latency, model {r['model']}{' (random weights)' if r['random_weights'] else ''}, "
              f"service on {r['provider']} {r['precision']}, {r['requests_per_level']} requests per level, "
-             f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, {r['cpu_count']} CPUs"]
-    for name, b in r["bare_sessions_ms"].items():
-        lines.append(f"bare onnxruntime session {name}: p50 {b['p50']:.1f} ms  p95 {b['p95']:.1f}  p99 {b['p99']:.1f}")
-    b = r["bare_session_ms"]
-    lines.append(f"{'conc':>4} {'p50':>8} {'p95':>8} {'p99':>8} {'req/s':>7} {'x bare':>7}  errors  server p50 "
-                 f"(decode/pre/inf/post)")
+             f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, processes "
+             f"{r.get('server_processes', 1)}, {r['cpu_count']} CPUs; {r.get('frame', '')}",
+             f"{'ms':<28} {'p50':>7} {'p95':>7} {'p99':>7} {'req/s':>7} " + " ".join(f"{'x ' + k:>15}" for k in yard)
+             + "  errors  server p50 decode/pre/inf/post"]
+    for name, b in bare.items():
+        lines.append(f"{'bare session ' + name:<28} {b['p50']:7.1f} {b['p95']:7.1f} {b['p99']:7.1f} "
+                     f"{b.get('requests_per_s', 1000.0 / b['mean']):7.1f} "
+                     + " ".join(f"{b['p50'] / bare[k]['p50']:15.2f}" for k in yard))
     for lv in r["levels"]:
         if not lv["n"]:
-            lines.append(f"{lv['concurrency']:>4}  no successful request {lv['errors']}")
+            lines.append(f"{'POST /grasp, concurrency ' + str(lv['concurrency']):<28}  no successful request {lv['errors']}")
             continue
         s = lv["server_stage_p50_ms"]
-        lines.append(f"{lv['concurrency']:>4} {lv['p50']:8.1f} {lv['p95']:8.1f} {lv['p99']:8.1f} "
-                     f"{lv['throughput_rps']:7.1f} {lv['p50'] / b['p50']:7.2f}  {sum(lv['errors'].values()):6d}  "
-                     f"{s.get('decode', 0):.1f}/{s.get('preprocess', 0):.1f}/{s.get('inference', 0):.1f}/"
-                     f"{s.get('postprocess', 0):.1f}")
+        lines.append(f"{'POST /grasp, concurrency ' + str(lv['concurrency']):<28} {lv['p50']:7.1f} {lv['p95']:7.1f} "
+                     f"{lv['p99']:7.1f} {lv['throughput_rps']:7.1f} "
+                     + " ".join(f"{lv['p50'] / bare[k]['p50']:15.2f}" for k in yard)
+                     + f"  {sum(lv['errors'].values()):6d}  {s.get('decode', 0):.1f}/{s.get('preprocess', 0):.1f}/"
+                     f"{s.get('inference', 0):.1f}/{s.get('postprocess', 0):.1f}")
     if r["p50_c1_over_bare"] is not None:
         lines.append(f"p50 at concurrency 1 / bare session of the same runtime = {r['p50_c1_over_bare']:.2f}")
     for k, t in r["targets"].items():
@@ -278,11 +329,12 @@ def format_table(r: dict) -> str:
 
 
 def main(json_path: str | None = None, seed: int = 0, requests: int = 200, models_dir: str = "models",
-         model: str = "fsg", threads: int = 0, workers: int = 1, url: str | None = None,
-         concurrencies=(1, 2, 4, 8), provider: str = "auto", precision: str = "auto") -> int:
+         model: str = "fsg", threads: int | None = None, workers: int | None = None, url: str | None = None,
+         concurrencies=(1, 2, 4, 8), provider: str = "auto", precision: str = "auto", processes: int = 1,
+         data: str | None = None, frames: int = 10) -> int:
     """Entry point of `fsg bench serve` (fsg_tools.bench.cli); returns 0."""
     run(models_dir, model, requests, seed, tuple(concurrencies), threads, workers, url, json_path,
-        provider=provider, precision=precision)
+        provider=provider, precision=precision, processes=processes, data=data, frames=frames)
     return 0
 
 
@@ -293,11 +345,14 @@ if __name__ == "__main__":
     ap.add_argument("--requests", type=int, default=200)
     ap.add_argument("--models", default="models")
     ap.add_argument("--model", default="fsg")
-    ap.add_argument("--threads", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=None, help="the service's intra-op threads (default: its own)")
+    ap.add_argument("--workers", type=int, default=None, help="the service's worker threads (default: its own)")
+    ap.add_argument("--processes", type=int, default=1, help="uvicorn worker processes")
+    ap.add_argument("--data", default=None, help="send the first --frames scenes of this dataset directory")
+    ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--url", default=None, help="bench a running service instead of starting one")
     ap.add_argument("--concurrency", type=int, nargs="*", default=[1, 2, 4, 8])
     add_runtime_args(ap)
     a = ap.parse_args()
     sys.exit(main(a.json, a.seed, a.requests, a.models, a.model, a.threads, a.workers, a.url, a.concurrency,
-                  a.provider, a.precision))
+                  a.provider, a.precision, a.processes, a.data, a.frames))
