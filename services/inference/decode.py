@@ -192,7 +192,9 @@ def decode_depth(data: bytes, depth_scale: float, max_pixels: int, field: str = 
         arr = arr.reshape(shape, order="F" if fortran else "C")
         depth = np.array(arr, dtype=np.float32, order="C")  # own, writable copy
         with np.errstate(invalid="ignore"):
-            depth[~(np.isfinite(depth) & (depth > 0))] = 0.0
+            ok = np.isfinite(depth)
+            ok &= depth > 0
+        np.copyto(depth, np.float32(0), where=~ok)  # a masked copy, not a boolean-index scatter
         return depth
     raise bad_input(f"{field}: not a 16-bit PNG or a .npy file", field, "undecodable_image")
 

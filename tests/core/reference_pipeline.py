@@ -286,3 +286,12 @@ def inpaint(depth, radius=1):
     scale = float(np.abs(dp).max())
     out = cv2.inpaint((dp / scale).astype(np.float32), mask, radius, cv2.INPAINT_NS)
     return (out[1:-1, 1:-1] * scale).astype(np.float32)
+
+
+def decode_depth_npy(data: bytes, offset: int, shape: tuple[int, int], fortran: bool = False) -> np.ndarray:
+    arr = np.frombuffer(data, dtype="<f4", count=shape[0] * shape[1], offset=offset)
+    arr = arr.reshape(shape, order="F" if fortran else "C")
+    depth = np.array(arr, dtype=np.float32, order="C")
+    with np.errstate(invalid="ignore"):
+        depth[~(np.isfinite(depth) & (depth > 0))] = 0.0
+    return depth

@@ -131,3 +131,21 @@ def test_depth_png_decode_is_the_old_one_bit_for_bit(frames):
             data = frame["depth_png"]
             new, old = decode_depth(data, scale, 1 << 24), ref.decode_depth_png(data, scale)
             assert new.dtype == old.dtype == np.float32 and new.tobytes() == old.tobytes()
+
+
+def test_depth_npy_decode_is_the_old_one_bit_for_bit():
+    import io
+
+    from conftest import box_scene
+    from fsg_inference.decode import _npy_header, decode_depth
+
+    _, depth = box_scene(seed=3)
+    for bad in (np.nan, np.inf, -np.inf, -0.25, -0.0):
+        depth[np.random.default_rng(0).random(depth.shape) < 0.01] = bad
+    for arr in (depth, np.asfortranarray(depth)):
+        buf = io.BytesIO()
+        np.save(buf, arr, allow_pickle=False)
+        data = buf.getvalue()
+        shape, fortran, _, offset = _npy_header(data, "depth")
+        new, old = decode_depth(data, 0.001, 1 << 24), ref.decode_depth_npy(data, offset, shape, fortran)
+        assert new.flags.c_contiguous and new.dtype == old.dtype and new.tobytes() == old.tobytes()
