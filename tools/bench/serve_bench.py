@@ -134,9 +134,32 @@ def _pct(a: list[float]) -> dict:
             "p99": float(np.percentile(v, 99)), "mean": float(v.mean()), "n": int(v.size)}
 
 
-def run_level(url: str, files: dict | list[dict], params: dict, concurrency: int, requests: int) -> dict:
+def tree_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of process `pid` and all its descendants (Linux /proc), else None."""
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    total, todo, seen = 0.0, [pid], set()
+    try:
+        while todo:
+            p = todo.pop()
+            if p in seen:
+                continue
+            seen.add(p)
+            stat = Path(f"/proc/{p}/stat").read_text()
+            fields = stat[stat.rindex(")") + 2:].split()
+            total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo += [int(c) for c in (task / "children").read_text().split()]
+    except (OSError, ValueError):
+        return None
+    return total
+
+
+def run_level(url: str, files: dict | list[dict], params: dict, concurrency: int, requests: int,
+              server_pid: int | None = None) -> dict:
     """`requests` POST /grasp split over `concurrency` callers, each sending the frames of `files`
-    in turn (one dict of parts, or a list of them); client-side latency (ms)."""
+    in turn (one dict of parts, or a list of them); client-side latency (ms). CPU per request (ms):
+    the server's process tree (`server_pid`, Linux) and this client's, which share the machine;
+    unlike latency they hardly change with the machine's load."""
     import httpx
 
     bodies = [multipart_body(f) for f in (files if isinstance(files, list) else [files])]
@@ -162,6 +185,7 @@ def run_level(url: str, files: dict | list[dict], params: dict, concurrency: int
                     else:
                         errors[str(r.status_code)] = errors.get(str(r.status_code), 0) + 1
 
+    cpu0 = (tree_cpu_s(server_pid) if server_pid else None, time.process_time())
     t0 = time.perf_counter()
     ts = [threading.Thread(target=caller, args=(n, i)) for i, n in enumerate(per) if n > 0]
     for t in ts:
@@ -169,8 +193,13 @@ def run_level(url: str, files: dict | list[dict], params: dict, concurrency: int
     for t in ts:
         t.join()
     wall = time.perf_counter() - t0
+    server_cpu = tree_cpu_s(server_pid) if server_pid else None
+    calls = requests + len(ts)  # each caller's warm-up request too
+    cpu = {"server_cpu_ms_per_request": None if server_cpu is None or cpu0[0] is None
+           else (server_cpu - cpu0[0]) * 1e3 / calls,
+           "client_cpu_ms_per_request": (time.process_time() - cpu0[1]) * 1e3 / calls}
     stages = {k: float(np.median([s[k] for s in server_t])) for k in server_t[0]} if server_t else {}
-    return {"concurrency": concurrency, **(_pct(lat) if lat else {"n": 0}), "throughput_rps": len(lat) / wall,
+    return {"concurrency": concurrency, **(_pct(lat) if lat else {"n": 0}), "throughput_rps": len(lat) / wall, **cpu,
             "errors": errors, "server_stage_p50_ms": stages}
 
 
@@ -245,7 +274,7 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
         time_bare(runtimes)
         levels = []
         for c in tqdm(concurrencies, desc="concurrency", disable=not show):
-            levels.append(run_level(url, files, params, c, requests))
+            levels.append(run_level(url, files, params, c, requests, svc.proc.pid if svc else None))
         time_bare(runtimes)
     finally:
         if svc:
@@ -294,6 +323,11 @@ def check_targets(levels: list[dict], bare: dict[str, dict]) -> dict:
     return out
 
 
+def _cpu(lv: dict) -> str:
+    srv, cli = lv.get("server_cpu_ms_per_request"), lv.get("client_cpu_ms_per_request")
+    return f"{'n/a' if srv is None else f'{srv:.1f}'}+{'n/a' if cli is None else f'{cli:.1f}'}"
+
+
 def format_table(r: dict) -> str:
     """The run as one table: the bare sessions, then POST /grasp at each concurrency, each p50 also
     as a multiple of the bare CPU fp32 and the bare OpenVINO bf16 session's."""
@@ -304,7 +338,7 @@ def format_table(r: dict) -> str:
              f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, processes "
              f"{r.get('server_processes', 1)}, {r['cpu_count']} CPUs; {r.get('frame', '')}",
              f"{'ms':<28} {'p50':>7} {'p95':>7} {'p99':>7} {'req/s':>7} " + " ".join(f"{'x ' + k:>15}" for k in yard)
-             + "  errors  server p50 decode/pre/inf/post"]
+             + "  errors  CPU ms/req server+client  server p50 decode/pre/inf/post"]
     for name, b in bare.items():
         lines.append(f"{'bare session ' + name:<28} {b['p50']:7.1f} {b['p95']:7.1f} {b['p99']:7.1f} "
                      f"{b.get('requests_per_s', 1000.0 / b['mean']):7.1f} "
@@ -317,8 +351,8 @@ def format_table(r: dict) -> str:
         lines.append(f"{'POST /grasp, concurrency ' + str(lv['concurrency']):<28} {lv['p50']:7.1f} {lv['p95']:7.1f} "
                      f"{lv['p99']:7.1f} {lv['throughput_rps']:7.1f} "
                      + " ".join(f"{lv['p50'] / bare[k]['p50']:15.2f}" for k in yard)
-                     + f"  {sum(lv['errors'].values()):6d}  {s.get('decode', 0):.1f}/{s.get('preprocess', 0):.1f}/"
-                     f"{s.get('inference', 0):.1f}/{s.get('postprocess', 0):.1f}")
+                     + f"  {sum(lv['errors'].values()):6d}  {_cpu(lv):>24}  {s.get('decode', 0):.1f}/"
+                     f"{s.get('preprocess', 0):.1f}/{s.get('inference', 0):.1f}/{s.get('postprocess', 0):.1f}")
     if r["p50_c1_over_bare"] is not None:
         lines.append(f"p50 at concurrency 1 / bare session of the same runtime = {r['p50_c1_over_bare']:.2f}")
     for k, t in r["targets"].items():
