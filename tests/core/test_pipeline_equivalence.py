@@ -15,6 +15,7 @@ import reference_pipeline as ref
 from fsg.geometry import CameraIntrinsics, TablePlane, fit_table_plane
 from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
 from fsg.preprocess import (
+    FilterConfig,
     PreprocessError,
     TemporalFilter,
     inpaint_depth,
@@ -110,6 +111,12 @@ def test_view_depth_and_the_windowed_path_are_the_old_one_bit_for_bit(frames):
                 old = ref.view_depth(fr["depth"], view, filter_margin=margin)[1]
                 assert same(view_depth_filled(fr["depth"], view, filter_margin=margin), old)
                 assert same(view_depth(fr["depth"], view, filter_margin=margin)[1], old)
+        view = _views(fr)[0]
+        for filters in (FilterConfig(spatial=False), FilterConfig(spatial_alpha=0.3, spatial_delta=0.05,
+                                                                  spatial_iterations=2)):
+            f_old, filled_old = ref.view_depth(fr["depth"], view, filters)
+            assert same(view_depth_filled(fr["depth"], view, filters), filled_old)
+            assert all(map(same, view_depth(fr["depth"], view, filters), (f_old, filled_old)))
 
 
 def test_training_input_is_the_old_one_bit_for_bit(frames):
