@@ -173,7 +173,9 @@ def decode_depth(data: bytes, depth_scale: float, max_pixels: int, field: str = 
         if img.dtype != np.uint16 or img.ndim != 2:
             raise bad_input(f"{field}: depth PNG decoded to {img.dtype} {img.shape}, expected uint16 (H, W)",
                             field, "wrong_dtype")
-        return np.multiply(img, np.float32(depth_scale), dtype=np.float32)  # one pass: uint16 -> float32 x scale
+        depth = img.astype(np.float32)
+        depth *= np.float32(depth_scale)
+        return depth
     if kind == "npy":
         shape, fortran, dtype, offset = _npy_header(data, field)
         if dtype != np.dtype("<f4"):
