@@ -25,7 +25,7 @@ from fsg.preprocess import (
     TemporalFilter,
     ensure_plane,
     normalise_input,
-    view_depth,
+    view_depth_filled,
 )
 from fsg.schemas import (
     CameraInfo,
@@ -241,7 +241,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
                 d = depth
                 plane = _plane(cam, d, k)
             view = network_view(k, plane, size, card_resolution(card.input), roi_xy=xy)
-            _, filled = view_depth(d, view, DEVICE_FILTERED if cam.depth_filtered else FilterConfig())
+            filled = view_depth_filled(d, view, DEVICE_FILTERED if cam.depth_filtered else FilterConfig())  # source window only
         except (PreprocessError, ViewError) as exc:
             raise bad_input(str(exc), exc.field or "depth", "preprocess_failed") from None
     finally:

@@ -90,8 +90,15 @@ def register(sub) -> None:
     _common(s, "bench-results/serve_bench.json")
     s.add_argument("--requests", type=int, default=FULL["serve_requests"])
     s.add_argument("--model", default="fsg")
-    s.add_argument("--threads", type=int, default=0, help="the service's intra-op threads (0 = default)")
-    s.add_argument("--workers", type=int, default=1, help="the service's worker threads")
+    s.add_argument("--threads", type=int, default=None,
+                   help="the service's intra-op threads (0 = onnxruntime's default; default: the service's, "
+                        "FSG_INTRA_OP_THREADS)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="the service's worker threads (default: the service's, FSG_WORKERS)")
+    s.add_argument("--processes", type=int, default=1, help="uvicorn worker processes of the service")
+    s.add_argument("--data", default=None,
+                   help="send the first --frames scenes of this dataset directory (default: a synthetic frame)")
+    s.add_argument("--frames", type=int, default=10)
     s.add_argument("--concurrency", type=int, nargs="+", default=None,
                    help="concurrency levels (default 1 2 4 8; with --transport zenoh 1 4 8)")
     s.add_argument("--transport", choices=["http", "zenoh"], default="http",
@@ -199,7 +206,8 @@ def _serve(args) -> int:
             return 2
         return int(serve_zenoh.main(json_path=args.json or str(Path(args.out) / "serve_zenoh_bench.json"),
                                     seed=args.seed, requests=args.requests, models_dir=args.models, model=args.model,
-                                    threads=args.threads, workers=args.workers,
+                                    threads=args.threads if args.threads is not None else 0,
+                                    workers=args.workers if args.workers is not None else 1,
                                     concurrencies=args.concurrency or [1, 4, 8], replica_counts=args.replicas,
                                     provider=args.provider, precision=args.precision) or 0)
     from . import serve_bench
@@ -208,7 +216,8 @@ def _serve(args) -> int:
                                 seed=args.seed, requests=args.requests, models_dir=args.models,
                                 model=args.model, threads=args.threads, workers=args.workers,
                                 concurrencies=args.concurrency or [1, 2, 4, 8], provider=args.provider,
-                                precision=args.precision) or 0)
+                                precision=args.precision, processes=args.processes, data=args.data,
+                                frames=args.frames) or 0)
 
 
 def _soak(args) -> int:
@@ -251,8 +260,8 @@ def _all(args) -> int:
               eval_scenes=20 if args.reduced else 100, ood_data=None, write_cards=False, provider=None,
               precision=None))
     _serve(ns(json=str(out / "serve_bench.json"), seed=args.seed, requests=cfg["serve_requests"],
-              models=args.models, out=args.out, model="fsg", threads=0, workers=1, concurrency=[1, 2, 4, 8],
-              provider="auto", precision="auto"))
+              models=args.models, out=args.out, model="fsg", threads=None, workers=None, concurrency=[1, 2, 4, 8],
+              provider="auto", precision="auto", processes=1, data=None, frames=10))
     _ood(out, args.models, scenes=10 if args.reduced else 100)
     _soak(ns(reduced=args.reduced, models=args.models, model="fsg", seed=args.seed, out=args.out,
              json=str(out / "soak_bench.json"), duration=SOAK_FULL["duration_s"], clients=SOAK_FULL["clients"],
