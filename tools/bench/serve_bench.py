@@ -207,12 +207,14 @@ class ServiceProcess:
     """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
 
     def __init__(self, models_dir: Path, model: str, threads: int | None, workers: int | None, queue: int,
-                 provider: str = "auto", precision: str = "auto", processes: int = 1):
+                 provider: str = "auto", precision: str = "auto", processes: int = 1,
+                 extra_env: dict[str, str] | None = None):
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model, "FSG_QUEUE_SIZE": str(queue),
                "FSG_PROVIDER": provider, "FSG_PRECISION": precision,
-               "FSG_EXECUTE_ENABLED": "false", "FSG_LOG_LEVEL": "WARNING", "FSG_DEFAULT_MODEL": model}
+               "FSG_EXECUTE_ENABLED": "false", "FSG_LOG_LEVEL": "WARNING", "FSG_DEFAULT_MODEL": model,
+               **(extra_env or {})}
         for key, v in (("FSG_INTRA_OP_THREADS", threads), ("FSG_WORKERS", workers)):  # None: the service's default
             if v is not None:
                 env[key] = str(v)

@@ -17,47 +17,28 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
-from fsg.net import free_port, wait_http
+from fsg.net import free_port
 
-from .serve_bench import _pct, encode_request, ensure_model, run_level, synthetic_frame
+from .serve_bench import ServiceProcess, _pct, encode_request, ensure_model, run_level, synthetic_frame
 
 CELL = "bench"
 
 
-class Replica:
+class Replica(ServiceProcess):
     """One service process with the grasp queryable on a listening Zenoh peer (replica id r<i>)."""
 
     def __init__(self, index: int, models_dir: Path, model: str, threads: int, workers: int, queue: int,
                  provider: str, precision: str):
         self.replica_id = f"r{index}"
-        self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        self.url = f"http://127.0.0.1:{self.port}"
-        env = {**os.environ, "FSG_MODELS_DIR": str(models_dir), "FSG_MODELS": model, "FSG_DEFAULT_MODEL": model,
-               "FSG_INTRA_OP_THREADS": str(threads), "FSG_WORKERS": str(workers), "FSG_QUEUE_SIZE": str(queue),
-               "FSG_PROVIDER": provider, "FSG_PRECISION": precision, "FSG_EXECUTE_ENABLED": "false",
-               "FSG_GRASP_QUERYABLE": "true", "FSG_CELL": CELL, "FSG_REPLICA_ID": self.replica_id,
-               "FSG_ZENOH_LISTEN": self.endpoint, "FSG_LOG_LEVEL": "WARNING"}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "uvicorn", "--factory", "fsg_inference.app:create_app", "--host", "127.0.0.1",
-             "--port", str(self.port), "--log-level", "warning", "--no-access-log"], env=env)
-
-    def wait_ready(self, timeout: float = 120) -> None:
-        wait_http(self.url + "/readyz", timeout, proc=self.proc)
-
-    def close(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
+        super().__init__(models_dir, model, threads, workers, queue, provider, precision,
+                         extra_env={"FSG_GRASP_QUERYABLE": "true", "FSG_CELL": CELL, "FSG_REPLICA_ID": self.replica_id,
+                                    "FSG_ZENOH_LISTEN": self.endpoint})
 
 
 def run_level_zenoh(client, frame: bytes, options: dict, concurrency: int, requests: int) -> dict:
