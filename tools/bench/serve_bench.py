@@ -203,6 +203,23 @@ def run_level(url: str, files: dict | list[dict], params: dict, concurrency: int
             "errors": errors, "server_stage_p50_ms": stages}
 
 
+def served_model(url: str, model: str, timeout: float = 120.0) -> dict:
+    """The service's /v1/models entry of `model`, polled until it is listed: with several uvicorn
+    worker processes /readyz may answer from one that has its model while another still loads."""
+    import httpx
+
+    deadline = time.monotonic() + timeout
+    while True:
+        listed = httpx.get(url + "/v1/models", timeout=10).json()["models"]
+        found = next((m for m in listed if m["name"] == model), None)
+        if found is not None:
+            return found
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"model {model!r} not served at {url} after {timeout:.0f} s "
+                               f"(listed: {[m['name'] for m in listed]})")
+        time.sleep(0.2)
+
+
 class ServiceProcess:
     """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
 
@@ -271,7 +288,7 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     try:
         if svc:
             svc.wait_ready()
-        served = next(m for m in httpx.get(url + "/v1/models", timeout=10).json()["models"] if m["name"] == model)
+        served = served_model(url, model)
         runtimes = list(dict.fromkeys([*BARE, (served["provider"], served["precision"])]))
         time_bare(runtimes)
         levels = []
