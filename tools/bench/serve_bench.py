@@ -258,7 +258,6 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     """threads / workers None: the service's defaults (fsg_inference.settings, FSG_* of this environment)."""
     import logging
 
-    import httpx
     from fsg_inference.settings import Settings
     from tqdm import tqdm
 
