@@ -30,6 +30,9 @@ Alternative z2 rules (for the ablation of the benchmark) are selectable with `ru
 - "measured": z_top = h_m (plain GG-CNN: trust the depth), falling back to h* when it is missing.
 - "consistent": use the measured height when it agrees with h* within `agree_tol`, else the
   prediction (depth readings that contradict the network are treated as sensor artefacts).
+- "fused": the answer's fused height (fsg.height_fusion: h_m where it agrees with h* within
+  max(10 mm, 1 sigma), else h*) both selects the primitive and gives the top, instead of
+  max(h*, h_m); the consistent rule with a tolerance that widens with the network's sigma.
 
 Height with uncertainty (`h_sigma`, the network's standard deviation of h*, m; None / NaN: the
 rules above, unchanged). The object's height is plausibly anywhere in h* +- k sigma (k = `sigma_k`,
@@ -53,8 +56,9 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from .geometry import GeometryError
+from .height_fusion import fuse_height
 
-Z2_RULES = ("paper", "predicted", "measured", "consistent")
+Z2_RULES = ("paper", "predicted", "measured", "consistent", "fused")
 
 
 class Primitive(IntEnum):
@@ -147,6 +151,8 @@ def select_primitive(h_pred: float, h_meas: float | None, hand: HandConstants = 
     if rule == "predicted":
         # This rule trusts only the network, for the selection as well.
         h_max = h_pred
+    elif rule == "fused":
+        h_max = fuse_height(h_pred, None, h_meas if has_meas else None).height_m
     if h_max < hand.h_c:
         return PrimitiveChoice(
             Primitive.FLAT, hand.z1,
@@ -184,6 +190,9 @@ def _select_uncertain(h_pred: float, h_meas: float | None, hand: HandConstants, 
     lo, hi = max(min(h_pred, 0.0), h_pred - k * h_sigma), h_pred + k * h_sigma  # no lower than the table
     meas = h_meas if rule != "predicted" else None  # the selection's evidence, as without sigma
     sel_lo, sel_hi = (max(lo, meas), max(hi, meas)) if meas is not None else (lo, hi)
+    if rule == "fused":  # the fused height at the range's ends selects
+        sel = [fuse_height(h, h_sigma, h_meas).height_m for h in (lo, hi)]
+        sel_lo, sel_hi = min(sel), max(sel)
     rng_txt = (f"h*={_mm(h_pred)} +- {k:g} x sigma {_mm(h_sigma)}: {_mm(lo)}..{_mm(hi)}, "
                f"h_m={_mm(h_meas) if h_meas is not None else 'missing'}")
     if sel_hi < hand.h_c:
@@ -193,7 +202,7 @@ def _select_uncertain(h_pred: float, h_meas: float | None, hand: HandConstants, 
             f"close while lifting", True)
     # the z2 rule at the range's ends (and where "consistent" switches to h_m): lowest and highest top
     probes = [lo, h_pred, hi] + ([min(max(h_meas, lo), hi)] if h_meas is not None else [])
-    tops = [z2_top(h, h_meas, hand, rule) for h in probes]
+    tops = [z2_top(h, h_meas, hand, rule, h_sigma) for h in probes]
     top_lo, top_hi = min(tops), max(tops)
     palm = top_hi - hand.finger_reach  # lowest fingertip height that keeps the palm above the highest top
     if sel_lo < hand.h_c:
@@ -240,10 +249,15 @@ def choose_primitive(h_pred: float, h_meas: float | None, hand: HandConstants = 
     return select_primitive(h_pred, h_meas, hand, rule=rule, h_sigma=h_sigma)
 
 
-def z2_top(h_pred: float, h_meas: float | None, hand: HandConstants, rule: str = "paper") -> float:
-    """Estimated height of the object's top at the grasp (m), by the chosen z2 rule."""
-    if rule == "predicted" or h_meas is None:
+def z2_top(h_pred: float, h_meas: float | None, hand: HandConstants, rule: str = "paper",
+           h_sigma: float | None = None) -> float:
+    """Estimated height of the object's top at the grasp (m), by the chosen z2 rule; h_sigma (m, None
+    or NaN: unknown) matters to the "fused" rule only."""
+    if rule == "predicted" or h_meas is None or not math.isfinite(h_meas):
         return hand.z1 + h_pred
+    if rule == "fused":
+        fused = fuse_height(h_pred, h_sigma, h_meas)
+        return fused.height_m if fused.source == "measured" else hand.z1 + h_pred
     if rule == "paper":
         return max(hand.z1 + h_pred, h_meas)
     if rule == "measured":

@@ -230,7 +230,7 @@ class GraspPlan(Message):
     heights: PlanHeights
     frame: FrameInfo
     use_primitives: bool = True
-    z_rule: Literal["paper", "predicted", "measured", "consistent"] = "paper"
+    z_rule: Literal["paper", "predicted", "measured", "consistent", "fused"] = "paper"
     source: str | None = None  # e.g. model name
     request_id: str | None = None
 

@@ -67,6 +67,34 @@ def test_rules():
     assert z2_top(0.06, 0.065, HAND, "measured") == pytest.approx(0.065)
 
 
+def test_fused_rule_takes_the_reading_only_where_it_agrees_with_h_star():
+    # agreeing reading (within max(10 mm, 1 sigma)): the top is (almost) h_m, not max(z1 + h*, h_m)
+    assert z2_top(0.060, 0.066, HAND, "fused") == pytest.approx(0.066)
+    assert z2_top(0.060, 0.066, HAND, "fused", 0.020) == pytest.approx(0.066, abs=0.001)
+    # a specular spike or the table seen through glass: h* alone (with z1 as the other rules)
+    assert z2_top(0.060, 0.300, HAND, "fused") == pytest.approx(0.056)
+    assert z2_top(0.060, 0.001, HAND, "fused") == pytest.approx(0.056)
+    # a wide sigma widens the agreement: 30 mm apart agree under sigma 40 mm
+    assert z2_top(0.060, 0.030, HAND, "fused") == pytest.approx(0.056)
+    assert z2_top(0.060, 0.030, HAND, "fused", 0.040) == pytest.approx(0.030, abs=0.001)
+    assert z2_top(0.060, None, HAND, "fused") == pytest.approx(0.056)
+
+
+def test_fused_rule_selects_by_the_fused_height():
+    # a reading through glass (h_m 2 mm) and h* 60 mm: the paper's max says normal, so does fused
+    assert select_primitive(0.060, 0.002, HAND, "fused").primitive == Primitive.NORMAL
+    # h* 20 mm (over h_c) but an agreeing flat reading of 12 mm: fused 12 mm < h_c, primitive 1;
+    # the paper's max(h*, h_m) = 20 mm takes primitive 2
+    assert select_primitive(0.020, 0.012, HAND, "paper").primitive == Primitive.NORMAL
+    c = select_primitive(0.020, 0.012, HAND, "fused")
+    assert c.primitive == Primitive.FLAT and c.close_while_lifting
+    # with sigma and the policy off (sigma_k 0), the same; with sigma_k 2 the range 10..30 mm straddles h_c
+    off = HandConstants(z1=HAND.z1, h_c=HAND.h_c, grip_depth=HAND.grip_depth)
+    assert select_primitive(0.020, 0.012, off, "fused", h_sigma=0.005).primitive == Primitive.FLAT
+    wide = select_primitive(0.020, 0.012, HAND, "fused", h_sigma=0.005)
+    assert wide.primitive == Primitive.NORMAL and wide.close_while_lifting and "straddles" in wide.reason
+
+
 def test_bad_inputs():
     with pytest.raises(GeometryError):
         select_primitive(float("nan"), 0.0, HAND)
@@ -80,7 +108,7 @@ def test_bad_inputs():
 
 # ---------------------------------------------------------------- height with uncertainty (h_sigma)
 
-RULES = st.sampled_from(["paper", "predicted", "measured", "consistent"])
+RULES = st.sampled_from(["paper", "predicted", "measured", "consistent", "fused"])
 MM = 0.001
 
 
@@ -104,7 +132,7 @@ def test_uncertain_choice_keeps_the_palm_above_the_highest_top(h_pred, h_meas, s
     c = select_primitive(h_pred, h_meas, HAND, rule, h_sigma=sigma)
     assert c.close_height >= HAND.z1 and c.close_while_lifting == (c.close_height <= HAND.z1)
     hi = h_pred + HAND.sigma_k * sigma
-    top_hi = z2_top(hi, h_meas, HAND, rule)
+    top_hi = z2_top(hi, h_meas, HAND, rule, sigma)
     if c.primitive == Primitive.NORMAL:
         assert c.close_height >= top_hi - HAND.finger_reach - 1e-12
     assert "sigma" in c.reason

@@ -60,6 +60,7 @@ ABLATIONS = {
     "fsg-no-primitives": Method("FSG without primitives (z from depth)", "fsg", False, "measured"),
     "fsg-z-predicted": Method("FSG, z2 rule: predicted height only", "fsg", True, "predicted"),
     "fsg-z-consistent": Method("FSG, z2 rule: measured if consistent with h*", "fsg", True, "consistent"),
+    "fsg-z-fused": Method("FSG, z2 rule: the fused height", "fsg", True, "fused"),
     "fsg-ideal-sensor": Method("FSG on the ideal sensor", "fsg", True, "paper", "ideal"),
     "fsg-sigma-off": Method("FSG, height sigma ignored", "fsg", True, "paper", height_sigma=False),
 }
