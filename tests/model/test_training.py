@@ -96,6 +96,27 @@ def test_height_nll_on_the_detached_residual_with_the_height_weights():
     assert float(map_losses([*outs, best], target, HEADS6, hw)["height_nll"]) < float(with_lv["height_nll"])
 
 
+def test_height_loss_over_the_grasp_pixels_only():
+    torch.manual_seed(1)
+    target = torch.zeros(2, 5, 8, 8)
+    target[0, 0, 2:4, 2:5] = 1.0  # sample 0: six grasp pixels (quality label > 0) of height 0.5
+    target[0, 4, 2:4, 2:5] = 0.5  # sample 1: no grasp pixel at all
+    outs = [torch.rand(2, 1, 8, 8, requires_grad=True) for _ in range(5)]
+    logvar = torch.full((2, 1, 8, 8), -2.0, requires_grad=True)
+    hw = torch.tensor([1.0, 1.0])
+    ls = map_losses([*outs, logvar], target, HEADS6, hw, "grasps")
+    r2 = (outs[4].detach()[0, 0, 2:4, 2:5] - 0.5) ** 2
+    assert float(ls["height"]) == pytest.approx(float(r2.mean()), rel=1e-6)  # sample 1 weighs 0
+    assert float(ls["height_nll"]) == pytest.approx(float((0.5 * (-2.0 + r2 * math.exp(2.0))).mean()), rel=1e-6)
+    whole = map_losses([*outs, logvar], target, HEADS6, hw)
+    assert all(torch.equal(ls[k], whole[k]) for k in ("quality", "cos2", "sin2", "width"))  # only the height's changes
+    ls["height"].backward()
+    g = outs[4].grad
+    assert g[0, 0, 2:4, 2:5].abs().min() > 0 and g[0, 0, 5:].abs().max() == 0 and g[1].abs().max() == 0
+    with pytest.raises(ValueError, match="height_region"):
+        map_losses(outs, target, HEADS6[:5], hw, "everywhere")
+
+
 TOY = dict(model="fsg", batch_size=4, train_crop=48, threads=1, patience=10, val_fraction=0.2)
 
 

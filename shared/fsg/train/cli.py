@@ -25,6 +25,7 @@ def _train(args) -> int:
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
                       max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                       height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
+                      height_loss_region=args.height_loss_region,
                       doconv=False if args.no_doconv else None, photometric=not args.no_photometric)
     import shlex
 
@@ -141,6 +142,9 @@ def register(subparsers) -> None:
                    help="cosine: anneal the learning rate to 5%% of --lr over --epochs")
     p.add_argument("--height-nll-weight", type=float, default=1.0,
                    help="weight of the height log-variance's Gaussian NLL (fsg)")
+    p.add_argument("--height-loss-region", choices=("map", "grasps"), default="map",
+                   help="average the height losses over the whole map (label 0 off the grasps; default) or "
+                        "over the labelled grasp pixels only, where h* is read")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in OUT from OUT/last.pt (same settings; --epochs, --max-minutes, "
                         "--threads, --patience may change)")

@@ -48,6 +48,7 @@ class TrainConfig:
     height_scale_m: float = HEIGHT_SCALE_M
     height_loss_weight: float = 1.0  # 1 = plain sum of per-map MSE (paper); >1 trains the H head harder
     height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
+    height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
 
 
 #: TrainConfig fields a resumed run may change (they do not alter the epochs already run).

@@ -12,7 +12,8 @@ Checkpoints: OUT/best.pt (lowest validation loss), OUT/last.pt; OUT/history.json
 (fsg.train.checkpoints); the settings: fsg.train.config.TrainConfig.
 
 Loss: MSE per map (the height's only over samples with height labels, weighted by
-`height_loss_weight`); a model with a height_logvar head adds `height_nll_weight` x the Gaussian NLL
+`height_loss_weight`, over the whole map or, `height_loss_region` "grasps", over the labelled grasp
+pixels only); a model with a height_logvar head adds `height_nll_weight` x the Gaussian NLL
 0.5 * (logvar + r^2 / exp(logvar)) of the detached normalised height residual r, over the same
 pixels and samples (the mean height learns exactly today's weighted MSE). The validation "total"
 that picks best.pt and drives early stopping is the sum of the per-map MSE only.
@@ -71,6 +72,8 @@ def input_spec(model_name: str) -> dict:
 
 #: Heads learnt without a label map of their own.
 UNLABELLED_HEADS = ("height_logvar",)
+#: Where the height losses are averaged (TrainConfig.height_loss_region; map_losses).
+HEIGHT_REGIONS = ("map", "grasps")
 
 
 def label_heads(heads) -> tuple[str, ...]:
@@ -106,22 +109,36 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     return np.ascontiguousarray(x), np.ascontiguousarray(y), hw
 
 
-def map_losses(outputs, target: torch.Tensor, heads, height_weight: torch.Tensor) -> dict[str, torch.Tensor]:
+def map_losses(outputs, target: torch.Tensor, heads, height_weight: torch.Tensor,
+               height_region: str = "map") -> dict[str, torch.Tensor]:
     """MSE per labelled map (float32; the height's only over samples with height labels, weights
     `height_weight`) and, with a height_logvar head, "height_nll": the Gaussian NLL
     0.5 * (logvar + r^2 / exp(logvar)) of the detached normalised height residual r, logvar clamped
-    to [LOGVAR_MIN, LOGVAR_MAX] as in eval mode, over the same pixels and sample weights."""
+    to [LOGVAR_MIN, LOGVAR_MAX] as in eval mode, over the same pixels and sample weights.
+    height_region: "map" averages the height terms over every pixel (label 0 off the grasps, as the
+    other maps); "grasps" over the labelled grasp pixels only (quality label > 0; a sample with none
+    weighs 0), where h* is read."""
+    if height_region not in HEIGHT_REGIONS:
+        raise ValueError(f"height_region must be one of {HEIGHT_REGIONS}, got {height_region!r}")
     out = dict(zip(heads, outputs, strict=True))
-    wsum = height_weight.sum().clamp(min=1.0)
+    names = label_heads(heads)
+    hw, mean_px = height_weight, (lambda e: e.mean(dim=(1, 2, 3)))
+    if height_region == "grasps" and "height" in names:
+        qi = names.index("quality")
+        mask = (target[:, qi:qi + 1] > 0).float()
+        n_px = mask.sum(dim=(1, 2, 3))
+        hw = height_weight * (n_px > 0).float()
+        mean_px = lambda e: (e * mask).sum(dim=(1, 2, 3)) / n_px.clamp(min=1.0)  # noqa: E731
+    wsum = hw.sum().clamp(min=1.0)
     losses = {}
-    for i, name in enumerate(label_heads(heads)):
+    for i, name in enumerate(names):
         err = (out[name].float() - target[:, i:i + 1]) ** 2
         if name == "height":
-            losses[name] = (err.mean(dim=(1, 2, 3)) * height_weight).sum() / wsum
+            losses[name] = (mean_px(err) * hw).sum() / wsum
             if "height_logvar" in out:
                 lv = out["height_logvar"].float().clamp(LOGVAR_MIN, LOGVAR_MAX)
                 nll = 0.5 * (lv + err.detach() * torch.exp(-lv))
-                losses["height_nll"] = (nll.mean(dim=(1, 2, 3)) * height_weight).sum() / wsum
+                losses["height_nll"] = (mean_px(nll) * hw).sum() / wsum
         else:
             losses[name] = err.mean()
     return losses
@@ -155,7 +172,7 @@ def evaluate_loss(model, samples, idx, cfg, spec) -> dict[str, float]:
     tot, n = {}, 0
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
         for x, y, hw in batches(samples, idx, cfg, spec, heads, None, None):
-            ls = map_losses(model(x), y, heads, hw)
+            ls = map_losses(model(x), y, heads, hw, cfg.height_loss_region)
             for k, v in ls.items():
                 tot[k] = tot.get(k, 0.0) + float(v) * len(x)
             n += len(x)
@@ -267,7 +284,7 @@ def _train_epoch(run: _Run, epoch: int, samples: list[GraspSample], tr_idx: np.n
     for x, y, hw in bar:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
             outputs = model(x)
-        ls = map_losses(outputs, y, heads, hw)
+        ls = map_losses(outputs, y, heads, hw, cfg.height_loss_region)
         loss = sum(v * loss_weight(k, cfg) for k, v in ls.items())
         opt.zero_grad(set_to_none=True)
         loss.backward()
