@@ -6,7 +6,9 @@
 - `camera`: JSON per `fsg.schemas.CameraInfo`.
 
 Image dimensions are read from the PNG / JPEG / NPY header before anything is decoded, so a
-decompression bomb is refused (413, `max_pixels`) without allocating its pixels.
+decompression bomb is refused (413, `max_pixels`) without allocating its pixels. A `.npy` is read
+without unpickling (C or Fortran order; no structured or object dtypes); it decodes to the same
+array, bit for bit, as the PNG of the same pixels.
 
 A frame that arrived decoded (the Zenoh grasp queryable, fsg_inference.zenoh_grasp: fsg.frames)
 passes arrays instead of bytes: rgb (H, W, 3) uint8, depth (H, W) float32 metres; they get the
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import json
+import math
 import struct
 
 import cv2
@@ -79,7 +82,7 @@ def jpeg_header(data: bytes, field: str) -> tuple[int, int, int, int]:
 
 
 def header_size(data: bytes, field: str = "rgb") -> tuple[int, int] | None:
-    """(width, height) of a PNG / JPEG from its header, None when it has none (decode reports why)."""
+    """(width, height) of a PNG / JPEG / .npy from its header, None when it has none (decode reports why)."""
     if isinstance(data, np.ndarray):
         return int(data.shape[1]), int(data.shape[0])
     try:
@@ -88,6 +91,9 @@ def header_size(data: bytes, field: str = "rgb") -> tuple[int, int] | None:
             return png_header(data, field)[:2]
         if kind == "jpeg":
             return jpeg_header(data, field)[:2]
+        if kind == "npy":
+            shape = _npy_header(data, field)[0]
+            return (shape[1], shape[0]) if len(shape) >= 2 else None
     except ApiError:
         return None
     return None
@@ -110,7 +116,7 @@ def _imdecode(data: bytes, field: str) -> np.ndarray:
 
 
 def decode_rgb(data: bytes, max_pixels: int, field: str = "rgb") -> np.ndarray:
-    """PNG / JPEG bytes (or an already decoded array) -> (H, W, 3) uint8 RGB."""
+    """PNG / JPEG / .npy uint8 bytes (or an already decoded array) -> (H, W, 3) uint8 RGB."""
     if isinstance(data, np.ndarray):
         if data.dtype != np.uint8 or data.ndim != 3 or data.shape[2] != 3:
             raise bad_input(f"{field}: expected (H, W, 3) uint8, got {data.shape} {data.dtype}", field, "wrong_channels")
@@ -131,8 +137,11 @@ def decode_rgb(data: bytes, max_pixels: int, field: str = "rgb") -> np.ndarray:
         _check_pixels(w, h, max_pixels, field)
         if comps != 3:
             raise bad_input(f"{field}: JPEG must have 3 colour components, got {comps}", field, "wrong_channels")
+    elif kind == "npy":
+        return _npy_rgb(data, max_pixels, field)
     else:
-        raise bad_input(f"{field}: not a PNG or JPEG image", field, "undecodable_image")
+        raise bad_input(f"{field}: not a PNG or JPEG image, nor a .npy uint8 (H, W, 3) array", field,
+                        "undecodable_image")
     img = _imdecode(data, field)
     if img.dtype != np.uint8:
         raise bad_input(f"{field}: expected 8-bit image, got {img.dtype}", field, "wrong_dtype")
@@ -171,9 +180,71 @@ def _npy_header(data: bytes, field: str) -> tuple[tuple[int, ...], bool, np.dtyp
     return shape, fortran, dtype, start + hlen
 
 
+def _npy_payload(data: bytes, field: str, shape: tuple[int, ...], fortran: bool, dtype: np.dtype,
+                 offset: int) -> np.ndarray:
+    """The array of a .npy as a view of `data` (no copy); 422 unless the payload is exactly its bytes."""
+    count = math.prod(shape)
+    n = count * dtype.itemsize
+    if len(data) - offset != n:
+        raise bad_input(f"{field}: .npy payload has {len(data) - offset} bytes, shape {shape} {dtype} needs {n}",
+                        field, "undecodable_image")
+    arr = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+    return arr.reshape(shape, order="F" if fortran else "C")
+
+
+def _npy_rgb(data: bytes, max_pixels: int, field: str) -> np.ndarray:
+    """.npy uint8 (H, W, 3) RGB -> an owned (H, W, 3) uint8 RGB array in C order."""
+    shape, fortran, dtype, offset = _npy_header(data, field)
+    if dtype != np.uint8:
+        raise bad_input(f"{field}: .npy colour image must be uint8 (H, W, 3) RGB, got dtype {dtype}", field,
+                        "wrong_dtype")
+    if len(shape) != 3 or shape[2] != 3:
+        raise bad_input(f"{field}: .npy colour image must be (H, W, 3) RGB (3 channels), got shape {shape}",
+                        field, "wrong_channels")
+    _check_pixels(shape[1], shape[0], max_pixels, field)
+    return np.array(_npy_payload(data, field, shape, fortran, dtype, offset), order="C")
+
+
+Z16 = np.dtype("<u2")  # depth in units of camera.depth_scale metres (RealSense z16, 16-bit PNG)
+F32 = np.dtype("<f4")  # depth in metres
+
+
+def _z16_metres(z16: np.ndarray, depth_scale: float) -> np.ndarray:
+    """uint16 depth (units of depth_scale m) -> an owned float32 metres array in C order; 0 stays 0."""
+    depth = np.array(z16, dtype=np.float32, order="C")
+    depth *= np.float32(depth_scale)
+    return depth
+
+
+def _f32_metres(arr: np.ndarray) -> np.ndarray:
+    """float32 metres -> an owned C-order copy with 0 where not finite and positive."""
+    depth = np.array(arr, dtype=np.float32, order="C")
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(depth)
+        ok &= depth > 0
+    np.copyto(depth, np.float32(0), where=~ok)  # a masked copy, not a boolean-index scatter
+    return depth
+
+
+def _npy_depth(data: bytes, depth_scale: float, max_pixels: int, field: str) -> np.ndarray:
+    """.npy uint16 (units of depth_scale m) or float32 metres, (H, W) or (H, W, 1) -> (H, W) float32 metres."""
+    shape, fortran, dtype, offset = _npy_header(data, field)
+    if dtype not in (F32, Z16):
+        raise bad_input(f"{field}: .npy depth must be float32 metres or uint16 (units of camera.depth_scale m), "
+                        f"got dtype {dtype}", field, "wrong_dtype")
+    if len(shape) == 3 and shape[2] == 1:
+        shape = shape[:2]
+    if len(shape) != 2:
+        raise bad_input(f"{field}: .npy depth must be 2-D (H, W), got shape {shape}", field, "wrong_channels")
+    h, w = shape
+    _check_pixels(w, h, max_pixels, field)
+    arr = _npy_payload(data, field, shape, fortran, dtype, offset)
+    return _z16_metres(arr, depth_scale) if dtype == Z16 else _f32_metres(arr)
+
+
 def decode_depth(data: bytes, depth_scale: float, max_pixels: int, field: str = "depth") -> np.ndarray:
-    """16-bit PNG or float32 .npy (or an already decoded float32 metres array) -> (H, W) float32
-    metres, invalid pixels 0."""
+    """16-bit PNG, uint16 .npy (both units of depth_scale m) or float32 .npy metres (or an already
+    decoded float32 metres array) -> (H, W) float32 metres, invalid pixels 0."""
     if isinstance(data, np.ndarray):
         if data.dtype != np.float32 or data.ndim != 2:
             raise bad_input(f"{field}: expected (H, W) float32 metres, got {data.shape} {data.dtype}", field,
@@ -189,36 +260,14 @@ def decode_depth(data: bytes, depth_scale: float, max_pixels: int, field: str = 
         _check_pixels(w, h, max_pixels, field)
         if bits != 16 or colour != 0:
             raise bad_input(f"{field}: depth PNG must be 16-bit single-channel (got {bits}-bit, colour "
-                            f"type {colour}); or send a float32 .npy in metres", field, "wrong_dtype")
+                            f"type {colour}); or send a .npy, float32 metres or uint16", field, "wrong_dtype")
         img = _imdecode(data, field)
         if img.dtype != np.uint16 or img.ndim != 2:
             raise bad_input(f"{field}: depth PNG decoded to {img.dtype} {img.shape}, expected uint16 (H, W)",
                             field, "wrong_dtype")
-        depth = img.astype(np.float32)
-        depth *= np.float32(depth_scale)
-        return depth
+        return _z16_metres(img, depth_scale)
     if kind == "npy":
-        shape, fortran, dtype, offset = _npy_header(data, field)
-        if dtype != np.dtype("<f4"):
-            raise bad_input(f"{field}: .npy depth must be float32 metres, got dtype {dtype}", field, "wrong_dtype")
-        if len(shape) == 3 and shape[2] == 1:
-            shape = shape[:2]
-        if len(shape) != 2:
-            raise bad_input(f"{field}: .npy depth must be 2-D (H, W), got shape {shape}", field, "wrong_channels")
-        h, w = shape
-        _check_pixels(w, h, max_pixels, field)
-        n = w * h * 4
-        if len(data) - offset != n:
-            raise bad_input(f"{field}: .npy payload has {len(data) - offset} bytes, shape {shape} needs {n}",
-                            field, "undecodable_image")
-        arr = np.frombuffer(data, dtype="<f4", count=w * h, offset=offset)
-        arr = arr.reshape(shape, order="F" if fortran else "C")
-        depth = np.array(arr, dtype=np.float32, order="C")  # own, writable copy
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(depth)
-            ok &= depth > 0
-        np.copyto(depth, np.float32(0), where=~ok)  # a masked copy, not a boolean-index scatter
-        return depth
+        return _npy_depth(data, depth_scale, max_pixels, field)
     raise bad_input(f"{field}: not a 16-bit PNG or a .npy file", field, "undecodable_image")
 
 
