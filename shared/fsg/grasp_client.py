@@ -1,4 +1,9 @@
-"""HTTP client of the inference service's POST /grasp (multipart: rgb PNG, depth .npy, camera JSON).
+"""HTTP client of the inference service's POST /grasp (multipart: rgb, depth, camera JSON).
+
+Upload formats (`encode_request`): rgb `png` (default) or `npy` (uint8 (H, W, 3), no compression);
+depth `npy` (float32 metres, default), `npy16` (uint16 in units of the camera's depth_scale m, the
+RealSense z16 format) or `png` (16-bit PNG of the same units). The uncompressed .npy parts save the
+service its PNG decodes at the price of bigger bodies (640 x 480: 0.9 MB rgb, 0.6 MB z16 depth).
 
 Used by the demo of `make run`, the benchmarks and any Python cell software.
 """
@@ -16,15 +21,58 @@ import numpy as np
 
 from .geometry import PinholeCamera, TablePlane
 
+RGB_FORMATS = ("png", "npy")
+DEPTH_FORMATS = ("npy", "npy16", "png")
 
-def encode_request(rgb: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera,
-                   table_plane: TablePlane | None = None, with_extrinsic: bool = True) -> dict:
-    """Multipart `files` for httpx: rgb as PNG, depth as float32 metres .npy, camera JSON."""
+
+def _npy(a: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, a, allow_pickle=False)
+    return buf.getvalue()
+
+
+def depth_to_z16(depth_m: np.ndarray, depth_scale: float) -> np.ndarray:
+    """(H, W) metres -> uint16 in units of depth_scale m, rounded; invalid (0, NaN, inf, negative)
+    and beyond 65535 units -> 0."""
+    units = np.asarray(depth_m, dtype=np.float64) / depth_scale
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(units) & (units > 0) & (units < 65535.5)
+    return np.where(ok, np.rint(units), 0).astype(np.uint16)
+
+
+def _rgb_part(rgb: np.ndarray, fmt: str) -> tuple[str, bytes, str]:
+    if fmt == "npy":
+        a = np.asarray(rgb)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"rgb must be (H, W, 3) uint8, got {a.shape} {a.dtype}")
+        return "rgb.npy", _npy(a), "application/octet-stream"
+    if fmt != "png":
+        raise ValueError(f"rgb_format must be one of {RGB_FORMATS}, got {fmt!r}")
     ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
     if not ok:
         raise ValueError("cannot encode rgb as PNG")
-    buf = io.BytesIO()
-    np.save(buf, np.asarray(depth_m, dtype=np.float32))
+    return "rgb.png", png.tobytes(), "image/png"
+
+
+def _depth_part(depth_m: np.ndarray, depth_scale: float, fmt: str) -> tuple[str, bytes, str]:
+    if fmt == "npy":
+        return "depth.npy", _npy(np.asarray(depth_m, dtype=np.float32)), "application/octet-stream"
+    if fmt == "npy16":
+        return "depth.npy", _npy(depth_to_z16(depth_m, depth_scale)), "application/octet-stream"
+    if fmt != "png":
+        raise ValueError(f"depth_format must be one of {DEPTH_FORMATS}, got {fmt!r}")
+    ok, png = cv2.imencode(".png", depth_to_z16(depth_m, depth_scale))
+    if not ok:
+        raise ValueError("cannot encode depth as PNG")
+    return "depth.png", png.tobytes(), "image/png"
+
+
+def encode_request(rgb: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera,
+                   table_plane: TablePlane | None = None, with_extrinsic: bool = True,
+                   rgb_format: str = "png", depth_format: str = "npy") -> dict:
+    """Multipart `files` for httpx: rgb (H, W, 3) uint8 RGB as `rgb_format` (png | npy), depth
+    (H, W) metres as `depth_format` (npy: float32 m | npy16: uint16 x depth_scale m | png: 16-bit
+    PNG x depth_scale m; npy16 and png round to the camera's depth_scale), camera JSON."""
     k = camera.intrinsics
     cam = {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "depth_scale": k.depth_scale}
     if with_extrinsic:
@@ -32,8 +80,8 @@ def encode_request(rgb: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera,
     if table_plane is not None:
         cam["table_plane"] = list(table_plane.coefficients)
     return {
-        "rgb": ("rgb.png", png.tobytes(), "image/png"),
-        "depth": ("depth.npy", buf.getvalue(), "application/octet-stream"),
+        "rgb": _rgb_part(rgb, rgb_format),
+        "depth": _depth_part(depth_m, k.depth_scale, depth_format),
         "camera": ("camera.json", json.dumps(cam).encode(), "application/json"),
     }
 
@@ -65,10 +113,11 @@ class GraspClient:
 
     def grasp(self, rgb, depth_m, camera: PinholeCamera, table_plane: TablePlane | None = None,
               model: str = "fsg", top_k: int = 5, execute: bool = False, overlay: bool = False,
-              **params) -> dict:
+              rgb_format: str = "png", depth_format: str = "npy", **params) -> dict:
+        """POST /grasp of one frame (formats: `encode_request`); other `params` go in the query."""
         q = {"model": model, "top_k": top_k, "execute": str(execute).lower(), "overlay": str(overlay).lower()}
         q.update({k: v for k, v in params.items() if v is not None})
-        files = encode_request(rgb, depth_m, camera, table_plane)
+        files = encode_request(rgb, depth_m, camera, table_plane, rgb_format=rgb_format, depth_format=depth_format)
         try:
             r = self._http.post("/grasp", params=q, files=files)
         except httpx.RemoteProtocolError as exc:
