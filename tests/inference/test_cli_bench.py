@@ -69,6 +69,7 @@ def test_bench_serve_small(models_dir, tmp_path):
     for lv in saved["levels"]:  # the service's process tree and the client, CPU ms per request
         assert lv["server_cpu_ms_per_request"] > 0 and lv["client_cpu_ms_per_request"] > 0
     assert saved["intra_op_threads"] == 1 and saved["server_processes"] == 1
+    assert saved["upload"] == "png" and saved["frame"].endswith("PNG rgb + 16-bit PNG depth")  # the default
     table = bench.format_table(res)
     assert "bare session cpu-fp32" in table and "x cpu-fp32" in table and "p50 at concurrency 1" in table
     assert table.count("POST /grasp, concurrency") == 2
@@ -92,3 +93,33 @@ def test_bench_serve_two_processes_on_dataset_frames(models_dir, tmp_path):
     assert lv["n"] == 6 and not lv["errors"] and res["server_processes"] == 2
     assert lv["server_cpu_ms_per_request"] > 0  # both worker processes counted (the whole process tree)
     assert res["frame"].startswith(f"3 scenes of {tmp_path} (640x480")
+
+
+def test_bench_serve_npy_upload(models_dir, tmp_path):
+    """--upload npy: the clients send .npy uint8 rgb + .npy uint16 depth, the same pixels as the PNGs;
+    the run records it."""
+    from fsg_inference.decode import decode_depth, decode_rgb
+    from fsg_tools.bench import serve_bench as bench
+
+    rgb, depth = bench.synthetic_frame(3)
+    png, npy = bench.encode_request(rgb, depth), bench.encode_request(rgb, depth, upload="npy")
+    assert (png["rgb"][0], png["depth"][0], npy["rgb"][0], npy["depth"][0]) == ("rgb.png", "depth.png", "rgb.npy",
+                                                                                 "depth.npy")
+    for part, dec in (("rgb", lambda b: decode_rgb(b, 1 << 24)), ("depth", lambda b: decode_depth(b, 0.001, 1 << 24))):
+        assert dec(npy[part][1]).tobytes() == dec(png[part][1]).tobytes()
+    out = tmp_path / "serve.json"
+    res = bench.run(models_dir, "ggcnn2-rgbd", requests=4, seed=1, concurrencies=(1,), threads=1,
+                    json_path=str(out), show=False, upload="npy")
+    saved = json.loads(out.read_text())
+    assert saved["upload"] == "npy" and ".npy uint16 depth" in saved["frame"]
+    assert saved["upload_bytes_per_request"] > 640 * 480 * 5  # uncompressed: 3 + 2 bytes a pixel
+    (lv,) = saved["levels"]
+    assert lv["n"] == 4 and not lv["errors"]
+    assert "upload npy" in bench.format_table(res)
+
+
+def test_bench_serve_cli_upload_flag(capsys):
+    from fsg.cli import main
+
+    assert main(["bench", "serve", "--transport", "zenoh", "--upload", "npy"]) == 2
+    assert "--upload" in capsys.readouterr().err

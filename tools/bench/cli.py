@@ -99,6 +99,9 @@ def register(sub) -> None:
     s.add_argument("--data", default=None,
                    help="send the first --frames scenes of this dataset directory (default: a synthetic frame)")
     s.add_argument("--frames", type=int, default=10)
+    s.add_argument("--upload", choices=["png", "npy"], default="png",
+                   help="what the clients send: png (PNG rgb + 16-bit PNG depth, the default) or npy "
+                        "(uncompressed .npy uint8 rgb + .npy uint16 depth in mm, the same pixels)")
     s.add_argument("--concurrency", type=int, nargs="+", default=None,
                    help="concurrency levels (default 1 2 4 8; with --transport zenoh 1 4 8)")
     s.add_argument("--transport", choices=["http", "zenoh"], default="http",
@@ -198,9 +201,13 @@ def _model(args) -> int:
 
 
 def _serve(args) -> int:
+    upload = getattr(args, "upload", "png")
     if getattr(args, "transport", "http") == "zenoh":
         from . import serve_zenoh
 
+        if upload != "png":
+            print("error: --upload applies to --transport http (Zenoh queries carry fsg.frames)", file=sys.stderr)
+            return 2
         if any(n < 1 for n in args.replicas):
             print("error: --replicas must be >= 1", file=sys.stderr)
             return 2
@@ -217,7 +224,7 @@ def _serve(args) -> int:
                                 model=args.model, threads=args.threads, workers=args.workers,
                                 concurrencies=args.concurrency or [1, 2, 4, 8], provider=args.provider,
                                 precision=args.precision, processes=args.processes, data=args.data,
-                                frames=args.frames) or 0)
+                                frames=args.frames, upload=upload) or 0)
 
 
 def _soak(args) -> int:
@@ -261,7 +268,7 @@ def _all(args) -> int:
               precision=None))
     _serve(ns(json=str(out / "serve_bench.json"), seed=args.seed, requests=cfg["serve_requests"],
               models=args.models, out=args.out, model="fsg", threads=None, workers=None, concurrency=[1, 2, 4, 8],
-              provider="auto", precision="auto", processes=1, data=None, frames=10))
+              provider="auto", precision="auto", processes=1, data=None, frames=10, upload="png"))
     _ood(out, args.models, scenes=10 if args.reduced else 100)
     _soak(ns(reduced=args.reduced, models=args.models, model="fsg", seed=args.seed, out=args.out,
              json=str(out / "soak_bench.json"), duration=SOAK_FULL["duration_s"], clients=SOAK_FULL["clients"],

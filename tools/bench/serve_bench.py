@@ -8,8 +8,9 @@ given provider / precision / intra-op threads / workers (threads of the request 
 keep-alive httpx connection per concurrent caller, in this process (its CPU time is the machine's
 too). Frames: a synthetic 640 x 480 box-on-table scene (seeded), or with `data` the first
 `frames` scenes of a dataset directory (`fsg data generate`'s shards: rendered RGB-D, their
-intrinsics and camera pose, no table plane, so the service fits one per request), sent in turn as
-PNG RGB + 16-bit PNG depth. Without models/<model>.onnx a random-weight model is exported (needs
+intrinsics and camera pose, no table plane, so the service fits one per request), sent in turn in
+the `upload` formats (`UPLOADS`: `png`, PNG RGB + 16-bit PNG depth, the default; `npy`, uncompressed
+.npy uint8 RGB + .npy uint16 depth in mm, the same pixels). Without models/<model>.onnx a random-weight model is exported (needs
 torch) and the result says so. Times in milliseconds. Targets (`TARGETS`): p50 at concurrency 1
 <= 0.6 x the bare CPU fp32 session and <= 1.5 x the bare OpenVINO bf16 session; >= 60 requests/s
 at concurrency 4 with p99 <= 3 x its p50.
@@ -61,17 +62,34 @@ def multipart_body(files: dict, boundary: str = "fsgbenchboundary7d3c") -> tuple
 
 
 D435_CAMERA = {"fx": 609.7, "fy": 608.6, "cx": 324.0, "cy": 227.5, "depth_scale": 0.001}
+UPLOADS = {"png": "PNG rgb + 16-bit PNG depth", "npy": ".npy uint8 rgb + .npy uint16 depth (mm)"}
 
 
-def encode_request(rgb: np.ndarray, depth: np.ndarray, camera: dict | None = None) -> dict:
+def _npy(a: np.ndarray) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, a, allow_pickle=False)
+    return buf.getvalue()
+
+
+def encode_request(rgb: np.ndarray, depth: np.ndarray, camera: dict | None = None, upload: str = "png") -> dict:
+    """The multipart parts of one frame (depth in metres, sent in mm: depth_scale 0.001) in the
+    `upload` formats of UPLOADS; both carry the same pixels."""
     import cv2
 
-    rgb_png = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
-    depth_png = cv2.imencode(".png", np.round(depth * 1000).astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
+    z16 = np.round(depth * 1000).astype(np.uint16)
     cam = camera or D435_CAMERA
+    camera_part = ("camera.json", json.dumps(cam), "application/json")
+    if upload == "npy":
+        return {"rgb": ("rgb.npy", _npy(np.ascontiguousarray(rgb, np.uint8)), "application/octet-stream"),
+                "depth": ("depth.npy", _npy(z16), "application/octet-stream"), "camera": camera_part}
+    if upload != "png":
+        raise ValueError(f"upload must be one of {sorted(UPLOADS)}, got {upload!r}")
+    rgb_png = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
+    depth_png = cv2.imencode(".png", z16, [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
     return {"rgb": ("rgb.png", rgb_png.tobytes(), "image/png"),
-            "depth": ("depth.png", depth_png.tobytes(), "image/png"),
-            "camera": ("camera.json", json.dumps(cam), "application/json")}
+            "depth": ("depth.png", depth_png.tobytes(), "image/png"), "camera": camera_part}
 
 
 def dataset_frames(path: str | Path, n: int) -> list[tuple[np.ndarray, np.ndarray, dict]]:
@@ -254,8 +272,9 @@ class ServiceProcess:
 def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 200, seed: int = 0,
         concurrencies=(1, 2, 4, 8), threads: int | None = None, workers: int | None = None, url: str | None = None,
         json_path: str | None = None, show: bool = True, provider: str = "auto", precision: str = "auto",
-        processes: int = 1, data: str | Path | None = None, frames: int = 10) -> dict:
-    """threads / workers None: the service's defaults (fsg_inference.settings, FSG_* of this environment)."""
+        processes: int = 1, data: str | Path | None = None, frames: int = 10, upload: str = "png") -> dict:
+    """threads / workers None: the service's defaults (fsg_inference.settings, FSG_* of this environment);
+    upload: the formats the clients send (UPLOADS)."""
     import logging
 
     from fsg_inference.settings import Settings
@@ -270,7 +289,7 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     card = json.loads((mdir / f"{model}.json").read_text())
     scenes = dataset_frames(data, frames) if data else [(*synthetic_frame(seed), None)]
     rgb, depth = scenes[0][:2]  # the bare sessions' input
-    files = [encode_request(r, d, cam) for r, d, cam in scenes]
+    files = [encode_request(r, d, cam, upload) for r, d, cam in scenes]
     params = {"model": model, "top_k": 5}
     svc = None
     if url is None:
@@ -302,14 +321,15 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
     for lv in levels:  # each level's p50 beside each bare session's
         lv["p50_over_bare"] = {k: lv["p50"] / b["p50"] for k, b in bare_stats.items()} if lv["n"] else {}
     frame = (f"{len(scenes)} scenes of {data} ({scenes[0][1].shape[1]}x{scenes[0][1].shape[0]}, poses, no table plane)"
-             if data else "640x480 synthetic box scene") + ", PNG rgb + 16-bit PNG depth"
+             if data else "640x480 synthetic box scene") + f", {UPLOADS[upload]}"
     result = {
         "benchmark": "serve", "model": model, "random_weights": random_weights, "requests_per_level": requests,
         "seed": seed, "intra_op_threads": threads, "server_workers": workers, "server_processes": processes,
         "openvino_streams": defaults.openvino_streams, "cpu_count": os.cpu_count(),
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "provider": served["provider"], "precision": served["precision"],
-        "frame": frame, "url": url,
+        "frame": frame, "upload": upload, "upload_bytes_per_request": round(float(np.mean(
+            [sum(len(p[1]) for p in f.values()) for f in files]))), "url": url,
         "bare_sessions_ms": bare_stats, "bare_session_ms": bare_stats[service_rt], "levels": levels,
     }
     c1 = next((lv for lv in levels if lv["concurrency"] == 1 and lv["n"]), None)
@@ -354,7 +374,8 @@ def format_table(r: dict) -> str:
     lines = [f"POST /grasp latency, model {r['model']}{' (random weights)' if r['random_weights'] else ''}, "
              f"service on {r['provider']} {r['precision']}, {r['requests_per_level']} requests per level, "
              f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, processes "
-             f"{r.get('server_processes', 1)}, {r['cpu_count']} CPUs; {r.get('frame', '')}",
+             f"{r.get('server_processes', 1)}, {r['cpu_count']} CPUs; upload {r.get('upload', 'png')}: "
+             f"{r.get('frame', '')}",
              f"{'ms':<28} {'p50':>7} {'p95':>7} {'p99':>7} {'req/s':>7} " + " ".join(f"{'x ' + k:>15}" for k in yard)
              + "  errors  CPU ms/req server+client  server p50 decode/pre/inf/post"]
     for name, b in bare.items():
@@ -383,10 +404,10 @@ def format_table(r: dict) -> str:
 def main(json_path: str | None = None, seed: int = 0, requests: int = 200, models_dir: str = "models",
          model: str = "fsg", threads: int | None = None, workers: int | None = None, url: str | None = None,
          concurrencies=(1, 2, 4, 8), provider: str = "auto", precision: str = "auto", processes: int = 1,
-         data: str | None = None, frames: int = 10) -> int:
+         data: str | None = None, frames: int = 10, upload: str = "png") -> int:
     """Entry point of `fsg bench serve` (fsg_tools.bench.cli); returns 0."""
     run(models_dir, model, requests, seed, tuple(concurrencies), threads, workers, url, json_path,
-        provider=provider, precision=precision, processes=processes, data=data, frames=frames)
+        provider=provider, precision=precision, processes=processes, data=data, frames=frames, upload=upload)
     return 0
 
 
@@ -402,9 +423,10 @@ if __name__ == "__main__":
     ap.add_argument("--processes", type=int, default=1, help="uvicorn worker processes")
     ap.add_argument("--data", default=None, help="send the first --frames scenes of this dataset directory")
     ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--upload", choices=list(UPLOADS), default="png", help="the formats the clients send")
     ap.add_argument("--url", default=None, help="bench a running service instead of starting one")
     ap.add_argument("--concurrency", type=int, nargs="*", default=[1, 2, 4, 8])
     add_runtime_args(ap)
     a = ap.parse_args()
     sys.exit(main(a.json, a.seed, a.requests, a.models, a.model, a.threads, a.workers, a.url, a.concurrency,
-                  a.provider, a.precision, a.processes, a.data, a.frames))
+                  a.provider, a.precision, a.processes, a.data, a.frames, a.upload))
