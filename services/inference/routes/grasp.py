@@ -63,10 +63,11 @@ BODY = {
             "schema": {
                 "type": "object", "required": ["rgb", "depth", "camera"],
                 "properties": {
-                    "rgb": {"type": "string", "format": "binary", "description": "PNG or JPEG, 8-bit RGB"},
+                    "rgb": {"type": "string", "format": "binary",
+                            "description": "PNG or JPEG, 8-bit RGB; or .npy uint8 (H, W, 3) RGB"},
                     "depth": {"type": "string", "format": "binary",
-                              "description": "16-bit PNG (units x camera.depth_scale m) or .npy float32 metres; "
-                                             "0 / NaN invalid; same size as rgb"},
+                              "description": "16-bit PNG or .npy uint16 (H, W) (units x camera.depth_scale m), "
+                                             "or .npy float32 (H, W) metres; 0 / NaN invalid; same size as rgb"},
                     "camera": {**_camera_schema(),
                                "description": 'JSON: {"fx", "fy", "cx", "cy", "depth_scale", '
                                               '"T_world_camera" (4x4 row-major, optional), '
@@ -74,7 +75,7 @@ BODY = {
                 },
             },
             "encoding": {"camera": {"contentType": "application/json"},
-                         "rgb": {"contentType": "image/png, image/jpeg"},
+                         "rgb": {"contentType": "image/png, image/jpeg, application/octet-stream"},
                          "depth": {"contentType": "image/png, application/octet-stream"}},
         }},
     }
