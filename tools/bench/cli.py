@@ -26,7 +26,7 @@ def _register_grasp(bs) -> None:
     _common(g, "bench-results/grasp_bench.json")
     g.add_argument("--model", action="append", dest="methods", default=None,
                    help="method to run (repeatable): fsg, ggcnn2-rgbd, ggcnn2-depth, or an ablation "
-                        "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-ideal-sensor, fsg-sigma-off)")
+                        "(fsg-no-primitives, fsg-z-predicted, fsg-z-consistent, fsg-z-fused, fsg-ideal-sensor, fsg-sigma-off)")
     g.add_argument("--trials", type=int, default=FULL["trials"], help="trials per object (paper: 5)")
     g.add_argument("--objects", nargs="*", default=None, help="shape ids or families (default: all 24)")
     g.add_argument("--objects-file", default=None, metavar="FILE",
