@@ -66,3 +66,39 @@ def test_release_fsg_resume_card_records_sigma_output_and_stop(tmp_path):
     assert t["epochs"] == 2 and t["stop_reason"] == "epoch_limit" and t["command"].count(" && ") == 1  # both sessions
     hist = json.loads((tmp_path / "runs" / "fsg" / "history.json").read_text())
     assert [h["session"] for h in hist] == [0, 1] and "height_nll" in hist[-1]["val"]
+
+
+def test_release_skip_train_refuses_an_unfinished_run(tmp_path):
+    """--skip-train on a run without summary.json (still training, or killed) is an error, and
+    neither trains nor touches the run's checkpoint."""
+    _write_cornell(tmp_path / "test", 1, 1)
+    run = tmp_path / "runs" / "ggcnn2-rgbd"
+    run.mkdir(parents=True)
+    (run / "last.pt").write_bytes(b"a checkpoint in progress")
+    import pytest
+
+    with pytest.raises(SystemExit, match="no summary.json"):
+        main(["release", "--model", "ggcnn2-rgbd", "--train", str(tmp_path / "test"), "--test", str(tmp_path / "test"),
+              "--models", str(tmp_path / "models"), "--runs", str(tmp_path / "runs"), "--skip-train"])
+    assert sorted(p.name for p in run.iterdir()) == ["last.pt"]
+    assert (run / "last.pt").read_bytes() == b"a checkpoint in progress"
+
+
+def test_command_log_lists_a_killed_session(tmp_path):
+    """Each invocation logs its command when it starts: a session killed before its summary.json
+    still appears in the resumed run's command."""
+    from fsg.train.checkpoints import record_command
+
+    out = tmp_path / "run"
+    assert record_command(out, "fsg train --threads 2", resume=False) == "fsg train --threads 2"
+    # (killed here: no summary.json)
+    whole = record_command(out, "fsg train --threads 1 --resume", resume=True)
+    assert whole == "fsg train --threads 2 && fsg train --threads 1 --resume"
+    assert record_command(out, "fsg train --resume", resume=True).count(" && ") == 2
+    assert record_command(out, "fsg train --fresh", resume=False) == "fsg train --fresh"  # a new run starts anew
+    # a run from before the log: its summary's command comes first
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "summary.json").write_text(json.dumps({"command": "fsg train --epochs 15"}))
+    assert record_command(old, "fsg train --resume", resume=True) == "fsg train --epochs 15 && fsg train --resume"
+    assert (old / "commands.txt").read_text().splitlines() == ["fsg train --epochs 15", "fsg train --resume"]

@@ -77,8 +77,32 @@ def load_resume_state(path: Path, cfg: TrainConfig, fingerprint: str) -> dict:
     return {**st, "state_dict": ck["state_dict"]}
 
 
+COMMANDS_FILE = "commands.txt"
+
+
 def resumed_command(out_dir: str | Path, command: str) -> str:
-    """`command` preceded by the earlier sessions' commands of the run in OUT (its summary.json)."""
+    """`command` preceded by the earlier sessions' commands of the run in OUT: OUT/commands.txt (one
+    line per invocation, written when it starts, so a session that was killed is listed too), else
+    the summary.json of a run older than that file."""
+    log_path = Path(out_dir) / COMMANDS_FILE
+    if log_path.exists():
+        prev = [ln for ln in log_path.read_text().splitlines() if ln.strip()]
+        return " && ".join([*prev, command])
     prev = Path(out_dir) / "summary.json"
     prev_cmd = json.loads(prev.read_text()).get("command") if prev.exists() else None
     return f"{prev_cmd} && {command}" if prev_cmd else command
+
+
+def record_command(out_dir: str | Path, command: str, resume: bool) -> str:
+    """Log this invocation's `command` in OUT/commands.txt (a fresh run starts the file anew) and
+    return the run's whole command: every invocation so far, joined with ' && '."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    whole = resumed_command(out, command) if resume else command
+    log_path = out / COMMANDS_FILE
+    if resume and log_path.exists():
+        with log_path.open("a") as f:
+            f.write(command + "\n")
+    else:  # a fresh run, or a resumed one from before the log: its earlier command(s) first
+        log_path.write_text(whole.replace(" && ", "\n") + "\n")
+    return whole

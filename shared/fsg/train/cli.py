@@ -14,7 +14,7 @@ MODEL_CHOICES = ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")
 
 
 def _train(args) -> int:
-    from .checkpoints import resumed_command
+    from .checkpoints import record_command
     from .config import TrainConfig
     from .datasets import load_samples_cached
     from .trainer import train
@@ -30,7 +30,7 @@ def _train(args) -> int:
     import shlex
 
     cmd = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
-    cmd = resumed_command(args.out, cmd) if args.resume else cmd  # every session of a resumed run
+    cmd = record_command(args.out, cmd, args.resume)  # every session of a resumed run, a killed one too
     summary = train(samples, cfg, args.out, resume=args.resume)
     summary["command"] = cmd
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=1))

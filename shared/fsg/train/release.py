@@ -63,7 +63,7 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
     from fsg.preprocess import normalise_input
 
     from .cards import base_card, write_card
-    from .checkpoints import resumed_command
+    from .checkpoints import record_command
     from .config import TrainConfig
     from .datasets import load_samples_cached
     from .evaluate import evaluate_model, format_table
@@ -75,14 +75,17 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
                       patience=patience, lr=lr, max_minutes=max_minutes, height_loss_weight=height_loss_weight,
                       height_nll_weight=height_nll_weight)
     t0 = time.time()
-    if skip_train and (run / "summary.json").exists():  # re-export / re-evaluate a finished run
+    if skip_train and not (run / "summary.json").exists():
+        raise SystemExit(f"fsg release --skip-train: {run} has no summary.json (the training has not finished); "
+                         "finish it with fsg train --resume, or release without --skip-train")
+    if skip_train:  # re-export / re-evaluate a finished run
         summary = json.loads((run / "summary.json").read_text())
         n_train_scenes = summary["n_train"] + summary["n_val"]
         if summary.get("command"):
             command = summary["command"] + " && " + command
     else:
         train_samples = load_samples_cached(train_dir, "auto", None, train_cache)
-        command = resumed_command(run, command) if resume else command
+        command = record_command(run, command, resume)
         summary = train(train_samples, cfg, run, resume=resume)
         summary["command"] = command
         (run / "summary.json").write_text(json.dumps(summary, indent=1))
@@ -151,7 +154,7 @@ def register(subparsers) -> None:
     p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--train-cache", default=None)
     p.add_argument("--test-cache", default=None)
-    p.add_argument("--skip-train", action="store_true", help="reuse RUNS/NAME (best.pt, summary.json) if present")
+    p.add_argument("--skip-train", action="store_true", help="reuse the finished run RUNS/NAME (best.pt, summary.json); an error while it has no summary.json")
     p.add_argument("--resume", action="store_true", help="continue the training run RUNS/NAME from its last.pt")
     p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE (fsg)")
     p.add_argument("--height-nll-weight", type=float, default=1.0, help="weight of the height log-variance NLL (fsg)")
