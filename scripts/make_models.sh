@@ -7,16 +7,16 @@
 #      regenerates them; the layout world is byte-identical in fsg-sim-5 and 6, hence test5);
 #   2. for fsg, ggcnn2-rgbd, ggcnn2-depth: train (2 threads, bf16 autocast) -> fold DO-Conv ->
 #      ONNX export + parity -> `fsg eval` on the test split -> models/<name>.onnx + models/<name>.json.
-# Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (15), MAX_MIN (a safety time cap per model),
+# Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (30), MAX_MIN (a safety time cap per model),
 #      FSG_HEIGHT_WEIGHT (the height MSE's weight in FSG's loss).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 TRAIN_SCENES=${TRAIN_SCENES:-1800}
 TEST_SCENES=${TEST_SCENES:-300}
-EPOCHS=${EPOCHS:-15}
+EPOCHS=${EPOCHS:-30}
 FSG_HEIGHT_WEIGHT=${FSG_HEIGHT_WEIGHT:-3}
-MAX_MIN=${MAX_MIN:-90}
+MAX_MIN=${MAX_MIN:-180}
 export OMP_NUM_THREADS=2
 
 if [[ "${FORCE_DATA:-0}" == 1 || ! -e data/READY_train6 ]]; then
@@ -31,8 +31,9 @@ fi
 
 mkdir -p runs/cache models runs/make
 rm -f runs/cache/train6.pkl runs/cache/test5.pkl  # pre-processed views of THIS data, rebuilt once
-# The shipped run: every model the same EPOCHS (15), Adam cosine-annealed to 5 % of lr 1e-3 over them,
-# batch 32, seed 0, patience 8 (best validation epoch kept), bf16 autocast, augmentation with the
+# The shipped run: every model the same EPOCHS (30; 15 until session 6: docs/bench/ab_session7_epochs.md),
+# Adam cosine-annealed to 5 % of lr 1e-3 over them, batch 32, seed 0, no early stopping (patience = EPOCHS;
+# the best validation epoch is kept), bf16 autocast, augmentation with the
 # photometric step (fsg.train.augment). The networks see the metric view (fsg.view, 1.4 mm/px).
 # FSG trains with plain convolutions (--no-doconv; DO-Conv folds into plain ones for inference anyway):
 # with DO-Conv 50-69 % of the ReLU channels of its layers 4-8 died and it reached 45 % top-1 on the
@@ -42,7 +43,7 @@ rm -f runs/cache/train6.pkl runs/cache/test5.pkl  # pre-processed views of THIS 
 train() {  # name threads minutes lr [extra args]
   local name=$1 threads=$2 minutes=$3 lr=$4; shift 4
   OMP_NUM_THREADS=$threads $PY -m fsg.cli train --model "$name" --data data/train6 --out "runs/make/$name" \
-      --lr "$lr" --lr-schedule cosine --max-minutes "$minutes" --epochs "$EPOCHS" --patience 8 \
+      --lr "$lr" --lr-schedule cosine --max-minutes "$minutes" --epochs "$EPOCHS" --patience "$EPOCHS" \
       --threads "$threads" --cache runs/cache/train6.pkl ${RESUME:+--resume} "$@"
 }
 # one thread per run, two runs side by side (the shipped models were trained so: the thread count
