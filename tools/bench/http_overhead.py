@@ -35,6 +35,7 @@ import numpy as np
 
 from .serve_bench import dataset_frames, encode_request, multipart_body
 
+HARNESS_THREAD = "http-overhead-names"  # the child's own helper thread: not counted
 HTTP = {"guarded": None, "h11": "h11", "httptools": "httptools"}  # None: uvicorn_options' own (fsg serve's)
 
 
@@ -59,10 +60,13 @@ def _stub_pipeline() -> None:
 
 def _write_thread_names(path: Path, stop: threading.Event) -> None:
     """{native thread id: Python thread name} of this process, rewritten every 0.5 s."""
+    last: dict = {}
     while not stop.wait(0.5):
         names = {t.native_id: t.name for t in threading.enumerate()}
-        path.with_suffix(".tmp").write_text(json.dumps(names))
-        path.with_suffix(".tmp").replace(path)
+        if names != last:
+            path.with_suffix(".tmp").write_text(json.dumps(names))
+            path.with_suffix(".tmp").replace(path)
+            last = names
 
 
 def _exit_on_stdin_eof(server) -> None:
@@ -75,12 +79,11 @@ def serve(port: int, http: str, stub: bool, profile: str | None, names_file: str
     """The service on 127.0.0.1:`port` as `fsg serve` runs it (uvicorn_options), `http` overriding the protocol."""
     import cProfile
 
+    import fsg_inference
     import uvicorn
     from fsg_inference.app import create_app
     from fsg_inference.serving import uvicorn_options
     from fsg_inference.settings import Settings
-
-    import fsg_inference
 
     print(f"http_overhead child: {http}, fsg_inference from {Path(fsg_inference.__file__).parent}", file=sys.stderr)
     settings = Settings()
@@ -95,7 +98,8 @@ def serve(port: int, http: str, stub: bool, profile: str | None, names_file: str
     stop = threading.Event()
     threading.Thread(target=_exit_on_stdin_eof, args=(server,), daemon=True).start()
     if names_file:
-        threading.Thread(target=_write_thread_names, args=(Path(names_file), stop), daemon=True).start()
+        threading.Thread(target=_write_thread_names, args=(Path(names_file), stop), name=HARNESS_THREAD,
+                         daemon=True).start()
     prof = cProfile.Profile(timer=time.thread_time) if profile else None
     if prof:
         prof.enable()
@@ -130,6 +134,8 @@ def thread_group(tid: int, pid: int, comm: str, names: dict[int, str]) -> str:
     name = names.get(tid)
     if name is None:
         return f"native:{comm}"
+    if name == HARNESS_THREAD:
+        return "harness"
     return "python:" + re.sub(r"[-_ ]?\d+.*$", "", name.split(" (")[0])  # fsg-grasp_0 -> fsg-grasp
 
 
@@ -314,7 +320,8 @@ def run_ab(configs: list[str], data: str, frames: int, requests: int, rounds: in
     out = {"configs": configs, "stub": stub, "log_level": log_level, "requests_per_round": requests,
            "rounds": rounds, "concurrency": concurrency, "frames": frames, "data": data,
            "upload_bytes": round(float(np.mean([len(b) for b, _ in bodies]))), "runs": per,
-           "summary": {c: summarise(v) for c, v in per.items()}}
+           "summary": {c: summarise(v) for c, v in per.items()},
+           "paired_vs_first": {c: paired(per[configs[0]], per[c]) for c in configs[1:]}}
     if profile_dir:
         out["profile_layer_shares"] = {ch.http: profile_layers(ch.profile) for ch in children}
     return out
@@ -322,12 +329,29 @@ def run_ab(configs: list[str], data: str, frames: int, requests: int, rounds: in
 
 def summarise(runs: list[dict]) -> dict[str, dict]:
     """Median, min and max over the rounds of each thread group's and the total CPU ms per request."""
-    groups = sorted({g for r in runs for g in r["cpu_ms_per_request"]})
-    rows = {g: [r["cpu_ms_per_request"].get(g, 0.0) for r in runs] for g in groups}
-    rows["total"] = [sum(r["cpu_ms_per_request"].values()) for r in runs]
-    rows["not loop"] = [t - r["cpu_ms_per_request"].get("loop", 0.0) for t, r in zip(rows["total"], runs)]
     return {g: {"median": float(np.median(v)), "min": float(np.min(v)), "max": float(np.max(v))}
-            for g, v in rows.items()}
+            for g, v in summarise_rows(runs).items()}
+
+
+def paired(a: list[dict], b: list[dict]) -> dict[str, dict]:
+    """B - A per round (ms per request; run next to each other, so the machine's drift cancels):
+    the median, the quartiles and the rounds B was cheaper in, for the loop thread and the total."""
+    sa, sb = summarise_rows(a), summarise_rows(b)
+    out = {}
+    for g in ("loop", "total"):
+        d = np.asarray(sb[g]) - np.asarray(sa[g])
+        out[g] = {"median": float(np.median(d)), "q25": float(np.percentile(d, 25)),
+                  "q75": float(np.percentile(d, 75)), "b_cheaper_rounds": int((d < 0).sum()), "rounds": int(d.size)}
+    return out
+
+
+def summarise_rows(runs: list[dict]) -> dict[str, list[float]]:
+    """Per round: each thread group's CPU ms per request, "total" (the harness thread excluded) and "not loop"."""
+    groups = sorted({g for r in runs for g in r["cpu_ms_per_request"]} - {"harness"})
+    rows = {g: [r["cpu_ms_per_request"].get(g, 0.0) for r in runs] for g in groups}
+    rows["total"] = [sum(r["cpu_ms_per_request"].get(g, 0.0) for g in groups) for r in runs]
+    rows["not loop"] = [t - r["cpu_ms_per_request"].get("loop", 0.0) for t, r in zip(rows["total"], runs)]
+    return rows
 
 
 # ---------------------------------------------------------------- the profile, per layer
@@ -480,6 +504,10 @@ def format_ab(r: dict) -> str:
             s = r["summary"][c].get(g)
             cells.append(f"{s['median']:8.2f} [{s['min']:6.2f},{s['max']:6.2f}]" if s else f"{'-':>24}")
         lines.append(f"{g:<24}" + "".join(f"{x:>26}" for x in cells))
+    for c, p in r.get("paired_vs_first", {}).items():
+        lines.append(f"{c} - {cfgs[0]}, paired by round: " + "; ".join(
+            f"{g} {v['median']:+.2f} ms [{v['q25']:+.2f}, {v['q75']:+.2f}], cheaper in {v['b_cheaper_rounds']}/"
+            f"{v['rounds']}" for g, v in p.items()))
     bad = {c: sum(n for run in r["runs"][c] for st, n in run["statuses"].items() if st != 200) for c in cfgs}
     lines.append(f"{'answers other than 200':<24}" + "".join(f"{bad[c]:>26}" for c in cfgs))
     for c, layers in r.get("profile_layer_shares", {}).items():
