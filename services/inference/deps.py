@@ -9,8 +9,9 @@ from fastapi import Depends, Request
 from .state import ServiceState
 
 
-def get_state(request: Request) -> ServiceState:
-    """The state of the app serving `request` (set by fsg_inference.app.create_app)."""
+async def get_state(request: Request) -> ServiceState:
+    """The state of the app serving `request` (set by fsg_inference.app.create_app). A coroutine:
+    FastAPI runs a plain function dependency in its thread pool, a hop per request."""
     return request.app.state.fsg
 
 
