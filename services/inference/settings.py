@@ -7,7 +7,7 @@ Sizes are bytes, times seconds.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fsg.ort_session import check_choice
 from pydantic import Field, field_validator, model_validator
@@ -69,6 +69,8 @@ class Settings(BaseSettings):
     keep_alive_s: float = Field(default=5.0, gt=0)
     header_timeout_s: float = Field(default=10.0, gt=0)
     max_header_bytes: int = Field(default=16 * 1024, ge=1024)
+    # the HTTP/1.1 parser under that guard: auto (httptools where installed, else h11) | httptools | h11
+    http_parser: Literal["auto", "httptools", "h11"] = "auto"
     # HTTPS: a PEM certificate (chain) and its key (`fsg security init` writes tls/service.pem, .key)
     tls_certfile: Path | None = None
     tls_keyfile: Path | None = None

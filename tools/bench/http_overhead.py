@@ -93,6 +93,8 @@ def serve(port: int, http: str, stub: bool, profile: str | None, names_file: str
     opts = uvicorn_options(settings)
     if HTTP[http] is not None:
         opts["http"] = HTTP[http]
+    print(f"http_overhead child: protocol {opts['http'] if isinstance(opts['http'], str) else opts['http'].__mro__[1]}",
+          file=sys.stderr)
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", access_log=False,
                                            lifespan="on", **opts))
     stop = threading.Event()
