@@ -69,6 +69,7 @@ def test_bench_serve_small(models_dir, tmp_path):
     for lv in saved["levels"]:  # the service's process tree and the client, CPU ms per request
         assert lv["server_cpu_ms_per_request"] > 0 and lv["client_cpu_ms_per_request"] > 0
     assert saved["intra_op_threads"] == 1 and saved["server_processes"] == 1
+    assert saved["server"] == "fsg serve"  # what ships: its uvicorn options and guarded protocol
     assert saved["upload"] == "png" and saved["frame"].endswith("PNG rgb + 16-bit PNG depth")  # the default
     table = bench.format_table(res)
     assert "bare session cpu-fp32" in table and "x cpu-fp32" in table and "p50 at concurrency 1" in table
@@ -91,6 +92,7 @@ def test_bench_serve_two_processes_on_dataset_frames(models_dir, tmp_path):
                     processes=2, data=tmp_path, frames=3, show=False)
     (lv,) = res["levels"]
     assert lv["n"] == 6 and not lv["errors"] and res["server_processes"] == 2
+    assert res["server"] == "uvicorn --workers 2 (no head guard)"
     assert lv["server_cpu_ms_per_request"] > 0  # both worker processes counted (the whole process tree)
     assert res["frame"].startswith(f"3 scenes of {tmp_path} (640x480")
 

@@ -2,7 +2,7 @@
 to bare onnxruntime sessions of the same model measured in the same run: the CPU provider in fp32,
 OpenVINO in bf16 (where it starts) and the runtime the service runs on.
 
-The service runs in its own process (uvicorn on a free loopback port, like production) with the
+The service runs in its own process (`fsg serve` on a free loopback port, as in production) with the
 given provider / precision / intra-op threads / workers (threads of the request pool) / processes
 (uvicorn worker processes, each with its own models, queue and stream state); the client uses one
 keep-alive httpx connection per concurrent caller, in this process (its CPU time is the machine's
@@ -239,7 +239,10 @@ def served_model(url: str, model: str, timeout: float = 120.0) -> dict:
 
 
 class ServiceProcess:
-    """`uvicorn --factory fsg_inference.app:create_app` in a child process on a free loopback port."""
+    """The service in a child process on a free loopback port: `fsg serve` (what ships: its uvicorn
+    options, the guarded HTTP protocol of fsg_inference.serving), or with several `processes`
+    `uvicorn --factory fsg_inference.app:create_app --workers N` (fsg serve runs one process; uvicorn's
+    CLI takes no protocol class, so those run its default protocol without the head guard)."""
 
     def __init__(self, models_dir: Path, model: str, threads: int | None, workers: int | None, queue: int,
                  provider: str = "auto", precision: str = "auto", processes: int = 1,
@@ -253,10 +256,15 @@ class ServiceProcess:
         for key, v in (("FSG_INTRA_OP_THREADS", threads), ("FSG_WORKERS", workers)):  # None: the service's default
             if v is not None:
                 env[key] = str(v)
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "uvicorn", "--factory", "fsg_inference.app:create_app", "--host", "127.0.0.1",
-             "--port", str(self.port), "--log-level", "warning", "--no-access-log",
-             *(["--workers", str(processes)] if processes > 1 else [])], env=env)
+        self.server = "fsg serve" if processes == 1 else f"uvicorn --workers {processes} (no head guard)"
+        self.proc = subprocess.Popen(self.command(processes), env=env)
+
+    def command(self, processes: int) -> list[str]:
+        """fsg serve for one process, uvicorn's CLI for several (see the class docstring)."""
+        if processes == 1:
+            return [sys.executable, "-m", "fsg.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)]
+        return [sys.executable, "-m", "uvicorn", "--factory", "fsg_inference.app:create_app", "--host", "127.0.0.1",
+                "--port", str(self.port), "--log-level", "warning", "--no-access-log", "--workers", str(processes)]
 
     def wait_ready(self, timeout: float = 120) -> None:
         wait_http(self.url + "/readyz", timeout, proc=self.proc)
@@ -328,7 +336,7 @@ def run(models_dir: str | Path = "models", model: str = "fsg", requests: int = 2
         "openvino_streams": defaults.openvino_streams, "cpu_count": os.cpu_count(),
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "provider": served["provider"], "precision": served["precision"],
-        "frame": frame, "upload": upload, "upload_bytes_per_request": round(float(np.mean(
+        "server": svc.server if svc else f"external ({url})", "frame": frame, "upload": upload, "upload_bytes_per_request": round(float(np.mean(
             [sum(len(p[1]) for p in f.values()) for f in files]))), "url": url,
         "bare_sessions_ms": bare_stats, "bare_session_ms": bare_stats[service_rt], "levels": levels,
     }
@@ -374,7 +382,7 @@ def format_table(r: dict) -> str:
     lines = [f"POST /grasp latency, model {r['model']}{' (random weights)' if r['random_weights'] else ''}, "
              f"service on {r['provider']} {r['precision']}, {r['requests_per_level']} requests per level, "
              f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, processes "
-             f"{r.get('server_processes', 1)}, {r['cpu_count']} CPUs; upload {r.get('upload', 'png')}: "
+             f"{r.get('server_processes', 1)} ({r.get('server', 'uvicorn')}), {r['cpu_count']} CPUs; upload {r.get('upload', 'png')}: "
              f"{r.get('frame', '')}",
              f"{'ms':<28} {'p50':>7} {'p95':>7} {'p99':>7} {'req/s':>7} " + " ".join(f"{'x ' + k:>15}" for k in yard)
              + "  errors  CPU ms/req server+client  server p50 decode/pre/inf/post"]
