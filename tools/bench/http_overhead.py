@@ -4,8 +4,8 @@ Starlette / FastAPI, the multipart reader, the middleware, the response), by CPU
 `ab`: one uvicorn child process per configuration (the app of fsg_inference.app.create_app, served
 with `uvicorn_options(settings)` as `fsg serve` does, the http protocol overridable), sent the same
 .npy uploads over loopback by raw-socket keep-alive clients, the configurations interleaved round
-by round (A B, B A, ...). CPU per request (ms) from /proc/<pid>/task/<tid>/schedstat (ns, exact):
-the event-loop thread (the main thread: every HTTP step runs there), the rest (the pipeline's
+by round (in rotation, each after a few unmeasured requests). CPU per request (ms) from
+/proc/<pid>/task/<tid>/schedstat (ns, exact): the event-loop thread (the main thread: every HTTP step runs there), the rest (the pipeline's
 worker, its colour-decode helper, onnxruntime / OpenVINO and Zenoh threads) and the total. With
 `--stub` the pipeline is replaced by a cached answer (its first real result), so the total is the
 HTTP layer alone. `--profile DIR`: cProfile of the event-loop thread with a CPU-time timer, its own
@@ -265,6 +265,13 @@ class Child:
             self.proc.wait(timeout=30)
 
 
+def rotation(items: list, r: int) -> list:
+    """Round r's order: rotated by r (A B, B A; A B C, B C A, C A B): each is first, last and in
+    between equally often."""
+    k = r % len(items)
+    return items[k:] + items[:k]
+
+
 def _send(ch: Child, reqs: list[bytes], concurrency: int, n: int) -> dict[int, int]:
     """`n` requests on fresh connections (an idle one would meet the keep-alive timeout meanwhile)."""
     clients = Clients(ch.port, concurrency)
@@ -314,7 +321,8 @@ def run_ab(configs: list[str], data: str, frames: int, requests: int, rounds: in
         for ch in children:  # warm-up: the pools' threads, the first (real) answer of a stub
             _send(ch, reqs[ch.http], concurrency, 4 * concurrency)
         for r in range(rounds):
-            for ch in (children if r % 2 == 0 else children[::-1]):
+            for ch in rotation(children, r):
+                _send(ch, reqs[ch.http], concurrency, 2 * concurrency)  # its caches warm again, not measured
                 per[ch.http].append({"round": r, **_measured_round(ch, reqs[ch.http], concurrency, requests)})
     finally:
         for ch in children:
