@@ -366,36 +366,59 @@ def summarise_rows(runs: list[dict]) -> dict[str, list[float]]:
 
 # ---------------------------------------------------------------- the profile, per layer
 
-LAYERS = (  # (layer, substrings of a function's file or, for a builtin, its name); the first match wins
-    ("multipart reader", ("python_multipart", "fsg_inference/upload.py", "services/inference/upload.py")),
-    ("uvicorn protocol", ("uvicorn/protocols", "uvicorn/", "h11/", "httptools")),
-    ("middleware, auth, metrics, logs", ("inference/middleware.py", "inference/auth.py", "inference/logs.py",
-                                         "prometheus_client", "logging/", "uuid.py", "contextvars", "re/")),
+LAYERS = (  # (layer, substrings of a function's file); the first match wins; others go to their callers'
+    ("multipart reader", ("python_multipart", "inference/upload.py")),
+    ("uvicorn protocol (parser, body, response)", ("uvicorn/", "h11/", "httptools", "inference/serving.py")),
+    ("middleware: auth, metrics, logs", ("inference/middleware.py", "inference/auth.py", "inference/logs.py",
+                                         "inference/metrics.py", "prometheus_client", "logging/", "uuid.py")),
     ("response JSON (pydantic)", ("pydantic", "fsg/schemas")),
-    ("Starlette / FastAPI", ("starlette/", "fastapi/", "anyio/")),
+    ("Starlette / FastAPI (routing, parameters)", ("starlette/", "fastapi/", "anyio/", "opentelemetry")),
     ("route (routes/grasp.py)", ("inference/routes/grasp.py", "inference/deps.py", "inference/handlers.py")),
-    ("event loop, transports, executor", ("asyncio/", "uvloop", "concurrent/", "threading.py", "selectors")),
+    ("event loop (uvloop C: socket reads, writes, scheduling)", ("asyncio/runners.py",)),
+    ("asyncio / executor hand-offs", ("asyncio/", "uvloop", "concurrent/", "threading.py", "queue.py")),
 )
 
 
-def _layer_of(func: tuple[str, int, str]) -> str:
-    path, _, name = func
-    where = path if path != "~" else name
+def _layer_of(func: tuple[str, int, str]) -> str | None:
+    """The LAYERS layer of a profiled function by its file, None for a builtin or another module."""
+    path = func[0]
     for layer, keys in LAYERS:
-        if any(k in where for k in keys):
+        if path != "~" and any(k in path for k in keys):
             return layer
-    return "other" if path != "~" else "other builtins"
+    return None
+
+
+def _layer_mix(func, stats: dict, memo: dict, depth: int = 0) -> dict[str, float]:
+    """{layer: fraction} of `func`'s own time: its layer, else its callers' (by the time each caller
+    spent in it), up to 6 calls up; "other" beyond."""
+    if func in memo:
+        return memo[func]
+    layer = _layer_of(func)
+    if layer is not None or depth >= 6:
+        return {layer or "other": 1.0}
+    callers = stats[func][4]
+    total = sum(v[2] for v in callers.values())
+    mix: dict[str, float] = {}
+    for caller, v in callers.items():
+        w = v[2] / total if total > 0 else 1.0 / len(callers)
+        for k, f in (_layer_mix(caller, stats, memo, depth + 1) if caller in stats else {"other": 1.0}).items():
+            mix[k] = mix.get(k, 0.0) + w * f
+    memo[func] = mix or {"other": 1.0}
+    return memo[func]
 
 
 def profile_layers(path: str) -> dict[str, float]:
-    """Each LAYERS layer's share of the profiled loop thread's own (tottime) CPU. cProfile inflates
-    Python calls, not C work (copies, searches, syscalls): shares, not milliseconds."""
+    """Each LAYERS layer's share of the profiled loop thread's own (tottime) CPU, builtins and other
+    modules counted in their callers' layers. cProfile inflates Python calls, not C work (copies,
+    searches, syscalls): shares, not milliseconds."""
     import pstats
 
-    st = pstats.Stats(path)
+    stats = pstats.Stats(path).stats  # type: ignore[attr-defined]
     own: dict[str, float] = {}
-    for func, (_, _, tt, _, _) in st.stats.items():  # type: ignore[attr-defined]
-        own[_layer_of(func)] = own.get(_layer_of(func), 0.0) + tt
+    memo: dict = {}
+    for func, (_, _, tt, _, _) in stats.items():
+        for layer, f in _layer_mix(func, stats, memo).items():
+            own[layer] = own.get(layer, 0.0) + tt * f
     total = sum(own.values()) or 1.0
     return {k: v / total for k, v in sorted(own.items(), key=lambda kv: -kv[1])}
 
