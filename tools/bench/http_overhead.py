@@ -24,6 +24,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -327,6 +328,7 @@ def run_ab(configs: list[str], data: str, frames: int, requests: int, rounds: in
     finally:
         for ch in children:
             ch.close()
+        shutil.rmtree(tmp, ignore_errors=True)
     out = {"configs": configs, "stub": stub, "log_level": log_level, "requests_per_round": requests,
            "rounds": rounds, "concurrency": concurrency, "frames": frames, "data": data,
            "upload_bytes": round(float(np.mean([len(b) for b, _ in bodies]))), "runs": per,
