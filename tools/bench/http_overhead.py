@@ -547,7 +547,7 @@ def format_ab(r: dict) -> str:
     lines.append(f"{'answers other than 200':<24}" + "".join(f"{bad[c]:>26}" for c in cfgs))
     for c, layers in r.get("profile_layer_shares", {}).items():
         lines.append(f"loop thread of {c} by layer (share of cProfile's own time; the profiled run above is slower):")
-        lines += [f"  {k:<36} {v:6.1%}" for k, v in layers.items()]
+        lines += [f"  {k:<56} {v:6.1%}" for k, v in layers.items()]
     return "\n".join(lines)
 
 
