@@ -25,7 +25,8 @@ RGB_FORMATS = ("png", "npy")
 DEPTH_FORMATS = ("npy", "npy16", "png")
 
 
-def _npy(a: np.ndarray) -> bytes:
+def npy_bytes(a: np.ndarray) -> bytes:
+    """`a` as the bytes of a .npy file (no pickle)."""
     buf = io.BytesIO()
     np.save(buf, a, allow_pickle=False)
     return buf.getvalue()
@@ -45,7 +46,7 @@ def _rgb_part(rgb: np.ndarray, fmt: str) -> tuple[str, bytes, str]:
         a = np.asarray(rgb)
         if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
             raise ValueError(f"rgb must be (H, W, 3) uint8, got {a.shape} {a.dtype}")
-        return "rgb.npy", _npy(a), "application/octet-stream"
+        return "rgb.npy", npy_bytes(a), "application/octet-stream"
     if fmt != "png":
         raise ValueError(f"rgb_format must be one of {RGB_FORMATS}, got {fmt!r}")
     ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
@@ -56,9 +57,9 @@ def _rgb_part(rgb: np.ndarray, fmt: str) -> tuple[str, bytes, str]:
 
 def _depth_part(depth_m: np.ndarray, depth_scale: float, fmt: str) -> tuple[str, bytes, str]:
     if fmt == "npy":
-        return "depth.npy", _npy(np.asarray(depth_m, dtype=np.float32)), "application/octet-stream"
+        return "depth.npy", npy_bytes(np.asarray(depth_m, dtype=np.float32)), "application/octet-stream"
     if fmt == "npy16":
-        return "depth.npy", _npy(depth_to_z16(depth_m, depth_scale)), "application/octet-stream"
+        return "depth.npy", npy_bytes(depth_to_z16(depth_m, depth_scale)), "application/octet-stream"
     if fmt != "png":
         raise ValueError(f"depth_format must be one of {DEPTH_FORMATS}, got {fmt!r}")
     ok, png = cv2.imencode(".png", depth_to_z16(depth_m, depth_scale))

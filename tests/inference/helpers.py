@@ -7,13 +7,13 @@ of the service's Prometheus metrics, and a loopback Zenoh peer. Imported as `fro
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import re
 from pathlib import Path
 
 import cv2
 import numpy as np
+from fsg.grasp_client import npy_bytes  # noqa: F401 - the tests' .npy uploads, as the client encodes them
 
 REPO = Path(__file__).resolve().parents[2]  # the repository root
 SHIPPED = REPO / "models"
@@ -56,12 +56,6 @@ def png_depth(depth_m: np.ndarray, scale: float = 0.001) -> bytes:
     ok, buf = cv2.imencode(".png", np.round(depth_m / scale).astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])
     assert ok
     return buf.tobytes()
-
-
-def npy_bytes(a: np.ndarray) -> bytes:
-    b = io.BytesIO()
-    np.save(b, a, allow_pickle=False)
-    return b.getvalue()
 
 
 def files_for(rgb_bytes: bytes | None, depth_bytes: bytes | None, camera: dict | str | None,

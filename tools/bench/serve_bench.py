@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from fsg.grasp_client import npy_bytes
 from fsg.net import free_port, wait_http
 from fsg.ort_session import add_runtime_args
 
@@ -65,14 +66,6 @@ D435_CAMERA = {"fx": 609.7, "fy": 608.6, "cx": 324.0, "cy": 227.5, "depth_scale"
 UPLOADS = {"png": "PNG rgb + 16-bit PNG depth", "npy": ".npy uint8 rgb + .npy uint16 depth (mm)"}
 
 
-def _npy(a: np.ndarray) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, a, allow_pickle=False)
-    return buf.getvalue()
-
-
 def encode_request(rgb: np.ndarray, depth: np.ndarray, camera: dict | None = None, upload: str = "png") -> dict:
     """The multipart parts of one frame (depth in metres, sent in mm: depth_scale 0.001) in the
     `upload` formats of UPLOADS; both carry the same pixels."""
@@ -82,8 +75,8 @@ def encode_request(rgb: np.ndarray, depth: np.ndarray, camera: dict | None = Non
     cam = camera or D435_CAMERA
     camera_part = ("camera.json", json.dumps(cam), "application/json")
     if upload == "npy":
-        return {"rgb": ("rgb.npy", _npy(np.ascontiguousarray(rgb, np.uint8)), "application/octet-stream"),
-                "depth": ("depth.npy", _npy(z16), "application/octet-stream"), "camera": camera_part}
+        return {"rgb": ("rgb.npy", npy_bytes(np.ascontiguousarray(rgb, np.uint8)), "application/octet-stream"),
+                "depth": ("depth.npy", npy_bytes(z16), "application/octet-stream"), "camera": camera_part}
     if upload != "png":
         raise ValueError(f"upload must be one of {sorted(UPLOADS)}, got {upload!r}")
     rgb_png = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
