@@ -53,6 +53,8 @@ def fuse_height(h_pred: float, h_sigma: float | None, h_meas: float | None, k_si
         return FusedHeight(float(h_pred), sigma, "predicted")
     if not math.isfinite(sigma):
         return FusedHeight(float(h_meas), meas_sigma_m, "measured")
+    if sigma ** 2 == 0.0:  # a sigma so small its square underflows: the limit of the weighting, h* itself
+        return FusedHeight(float(h_pred), sigma, "measured")
     wp, wm = 1.0 / sigma ** 2, 1.0 / meas_sigma_m ** 2
     h = (wp * h_pred + wm * h_meas) / (wp + wm)
     return FusedHeight(float(h), float(math.sqrt(1.0 / (wp + wm))), "measured")
