@@ -119,3 +119,23 @@ def test_photometric_leaves_a_missing_rgb_missing():
 
     r, d = photometric(np.random.default_rng(0), None, np.ones((40, 40), np.float32))
     assert r is None and d.shape == (40, 40)
+
+
+def test_erase_glass_replaces_the_glass_by_the_table_around_it():
+    from fsg.train.augment import GLASS_ERASE_GROW_PX, erase_glass
+
+    yy, xx = np.mgrid[0:120, 0:120]
+    table = (1.0 + 0.00005 * xx).astype(np.float32)  # a table 2 deg off the view plane (1.4 mm/px)
+    depth = table.copy()
+    mask = np.zeros((120, 120), bool)
+    mask[40:70, 50:80] = True
+    depth[mask] = 0.93  # a glass 70 mm tall, its rim bleeding one pixel
+    depth[39, 50:80] = 0.96
+    out = erase_glass(depth, mask)
+    assert out.dtype == np.float32 and np.all(out > 0)
+    assert np.abs(out - table)[35:75, 45:85].max() < 0.001  # the table's slope carries across
+    far = np.ones_like(mask)
+    far[40 - GLASS_ERASE_GROW_PX:70 + GLASS_ERASE_GROW_PX, 50 - GLASS_ERASE_GROW_PX:80 + GLASS_ERASE_GROW_PX] = False
+    assert np.array_equal(out[far], depth[far])  # only the grown mask changes
+    assert np.array_equal(erase_glass(depth, np.zeros_like(mask)), depth)
+    assert np.array_equal(erase_glass(depth, np.ones_like(mask)), depth)  # no table left to fill from

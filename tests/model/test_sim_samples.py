@@ -31,3 +31,27 @@ def test_scene_to_sample_crops_and_carries_labels():
     assert np.allclose(s.heights_m, [0.05]) and s.categories == [("transparent", "small")]
     assert s.scene_id == "test7"
     assert s.rgb[150, 150, 0] == 200 and abs(s.depth[150, 150] - 0.95) < 0.01
+    assert s.glass_mask is None  # the scene has no segmentation: nothing to mask
+
+
+def _glass_scene(categories):
+    """A 640 x 480 scene with one object (index 0) of `categories` at rows 220-260, cols 300-340."""
+    seg = np.full((480, 640), -1, np.int32)
+    seg[220:260, 300:340] = 0
+    return {"rgb": np.zeros((480, 640, 3), np.uint8), "depth": np.full((480, 640), 1.0, np.float32), "seg": seg,
+            "rects": np.zeros((0, 4, 2), np.float32), "grasp_heights": np.zeros(0, np.float32),
+            "grasp_object": np.zeros(0, np.int32), "objects": [{"index": 0, "categories": categories}],
+            "scene_index": 1, "split": "train", "intrinsics": np.array([609.7, 608.6, 319.5, 239.5]),
+            "image_size": np.array([640, 480]),
+            "T_world_camera": np.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 1], [0, 0, 0, 1]]),
+            "table_plane": np.array([0, 0, -1.0, 1.0])}
+
+
+def test_glass_mask_is_the_transparent_objects_pixels_in_the_view():
+    s = scene_to_sample(_glass_scene(["transparent"]), resolution_m=None)  # plain crop at 170, 90
+    assert s.glass_mask.shape == (300, 300) and s.glass_mask.dtype == bool
+    assert s.glass_mask.sum() == 40 * 40 and s.glass_mask[130:170, 130:170].all()
+    m = scene_to_sample(_glass_scene(["transparent"]))  # metric view: 1 m / 1.4 mm / fx ~ 1.17 px per px
+    assert m.glass_mask[150, 150] and not m.glass_mask[0, 0]
+    assert m.glass_mask.sum() == pytest.approx(40 * 40 * (1 / 0.0014 / 609.0) ** 2, rel=0.1)
+    assert scene_to_sample(_glass_scene(["specular"])).glass_mask is None

@@ -25,6 +25,21 @@ def test_make_example_shapes_and_normalisation():
     assert y[0].max() == 1.0
 
 
+def test_make_example_erases_the_glass_with_its_probability():
+    s = toy_samples(1)[0]  # an opaque box 20-100 mm tall: call it glass for the test
+    s.glass_mask = np.asarray(s.depth < 0.999)
+    spec, heads = input_spec("ggcnn2-depth"), ("quality",)
+    no_aug = dict(photometric=False, glass_erase_p=0.0)
+    x0, _, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**no_aug))
+    x1, _, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**{**no_aug, "glass_erase_p": 1.0}))
+    assert np.ptp(x0) > 0.015 and np.ptp(x1) < 0.002  # the box stands out; erased, the table is flat
+    s.glass_mask = None  # a sample without a mask is never erased, the random stream unchanged
+    x2, _, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**{**no_aug, "glass_erase_p": 1.0}))
+    assert np.array_equal(x0, x2)
+    with pytest.raises(ValueError, match="glass_erase_p"):
+        train(toy_samples(2), TrainConfig(glass_erase_p=1.5), "unused")
+
+
 def test_short_training_lowers_loss_on_fixed_batch():
     torch.manual_seed(0)
     samples = toy_samples(4, seed=1)

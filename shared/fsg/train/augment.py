@@ -14,6 +14,12 @@ gain, brightness offset, contrast, gamma, a random channel order (so a table col
 training under one hue also appears under others), sometimes grey, and pixel noise. Depth (metres
 along the table normal, already filtered): Gaussian pixel noise of up to `depth_noise_m` and a
 planar ramp of up to `plane_tilt_rad` about the view centre (a table-plane calibration error).
+
+`erase_glass` (before the geometry, on samples with a glass mask; `TrainConfig.glass_erase_p`)
+stands for clear glass that a depth camera does not see at all (an active-stereo camera's dots pass
+through it to the table; other cameras return nothing there): the depth over the transparent
+objects' pixels, grown by `GLASS_ERASE_GROW_PX`, is replaced by the surface inpainted from around it
+(the table behind), so the network must find such glass from the colour image alone.
 """
 
 from __future__ import annotations
@@ -26,6 +32,10 @@ import cv2
 import numpy as np
 
 from fsg.geometry import GraspRectangle
+from fsg.preprocess import inpaint_depth
+
+#: pixels the glass mask is grown by before erasing (its rim, flying pixels and filter bleed)
+GLASS_ERASE_GROW_PX = 3
 
 
 @dataclass(frozen=True)
@@ -122,3 +132,17 @@ def augment(rng: np.random.Generator, rgb, depth, rects, extra_maps=(), cfg: Aug
     if cfg.photometric:
         rgb, depth = photometric(rng, rgb, depth, cfg)
     return rgb, depth, rects, extra_maps
+
+
+def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_ERASE_GROW_PX) -> np.ndarray:
+    """depth (H, W metres, all valid) with the pixels of `glass_mask` (H, W bool) grown by
+    `grow_px` replaced by the surface inpainted from around them (fsg.preprocess.inpaint_depth,
+    the service's own filling): glass the depth camera does not see. Returns a new float32 array."""
+    m = np.asarray(glass_mask, np.uint8)
+    if grow_px > 0:
+        m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow_px + 1, 2 * grow_px + 1)))
+    out = np.array(depth, np.float32)
+    if not m.any() or m.all():
+        return out
+    out[m > 0] = 0.0
+    return inpaint_depth(out)

@@ -25,7 +25,7 @@ def _train(args) -> int:
                       train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
                       max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                       height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
-                      height_loss_region=args.height_loss_region,
+                      height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
                       doconv=False if args.no_doconv else None, photometric=not args.no_photometric)
     import shlex
 
@@ -145,6 +145,9 @@ def register(subparsers) -> None:
     p.add_argument("--height-loss-region", choices=("map", "grasps"), default="map",
                    help="average the height losses over the whole map (label 0 off the grasps; default) or "
                         "over the labelled grasp pixels only, where h* is read")
+    p.add_argument("--glass-erase", type=float, default=0.0, metavar="P",
+                   help="probability (0..1) that an augmented sample's transparent objects are erased from "
+                        "its depth (inpainted from the table around them): clear glass the camera does not see")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in OUT from OUT/last.pt (same settings; --epochs, --max-minutes, "
                         "--threads, --patience may change)")

@@ -26,7 +26,8 @@ class TrainConfig:
     """A training run's settings: model name, epochs, batch size (samples), learning rate and its
     schedule, seeds, the validation share (0..1), early-stopping patience (epochs), the training
     window (px of the 300 x 300 input), CPU threads, bf16 autocast, augmentation, a time cap
-    (minutes, per invocation), the label scales (px, m) and the height losses' weights."""
+    (minutes, per invocation), the label scales (px, m), the height losses' weights and the share of
+samples whose glass is erased from the depth (fsg.train.augment.erase_glass)."""
 
     model: str = "fsg"
     epochs: int = 30
@@ -49,6 +50,7 @@ class TrainConfig:
     height_loss_weight: float = 1.0  # 1 = plain sum of per-map MSE (paper); >1 trains the H head harder
     height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
+    glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
 
 
 #: TrainConfig fields a resumed run may change (they do not alter the epochs already run).

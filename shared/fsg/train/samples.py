@@ -25,7 +25,9 @@ class GraspSample:
     rgb: (300, 300, 3) uint8 or None; depth: (300, 300) float32 metres, filtered + inpainted;
     rects: grasp rectangles (crop pixels); heights_m: object height above the table at each
     rectangle (metres) or None; categories: per rectangle, the object's categories;
-    height_map_m: optional (300, 300) true height map (metres above the table).
+    height_map_m: optional (300, 300) true height map (metres above the table); glass_mask:
+    optional (300, 300) bool, the pixels of transparent objects (synthetic scenes; what
+    `augment.erase_glass` blanks).
     """
 
     rgb: np.ndarray | None
@@ -37,6 +39,7 @@ class GraspSample:
     height_map_m: np.ndarray | None = None
     scene_id: str = ""
     intrinsics: CameraIntrinsics | None = None  # of the network view (None: D435 crop at 170, 90)
+    glass_mask: np.ndarray | None = None
 
 
 def shift_rects(rects: Iterable[GraspRectangle], dx: float, dy: float, scale: float = 1.0) -> list[GraspRectangle]:

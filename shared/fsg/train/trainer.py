@@ -1,8 +1,8 @@
 """Training loop: MSE per output map, Adam, batch 32, 90/10 split, bf16 autocast on the CPU.
 
 Samples (fsg.train.datasets.GraspSample, pre-processed crops held in memory) are augmented
-online (fsg.train.augment: geometry, then colour, light, noise and depth disturbances unless
-`photometric` is off), labels painted from the transformed rectangles (fsg.train.labels)
+online (fsg.train.augment: with probability `glass_erase_p` the glass erased from the depth, then
+geometry, then colour, light, noise and depth disturbances unless `photometric` is off), labels painted from the transformed rectangles (fsg.train.labels)
 and normalised with the service's fsg.preprocess.normalise_input using the model card's input
 spec. To save CPU time, training steps see a random `train_crop` x `train_crop` window (default
 160 px, around a random grasp) of the normalised 300 x 300 input; the network is fully
@@ -40,7 +40,7 @@ import torch
 from fsg.model import LOGVAR_MAX, LOGVAR_MIN, SPECS, build_model
 from fsg.preprocess import normalise_input
 
-from .augment import AugmentConfig, augment
+from .augment import AugmentConfig, augment, erase_glass
 from .checkpoints import (
     load_resume_state,
     rng_states,
@@ -87,6 +87,8 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     rgb, depth, rects = s.rgb, s.depth, s.rects
     extra = [s.height_map_m] if s.height_map_m is not None else []
     if rng is not None and cfg.augment:
+        if cfg.glass_erase_p > 0 and s.glass_mask is not None and rng.random() < cfg.glass_erase_p:
+            depth = erase_glass(depth, s.glass_mask)
         rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra,
                                            AugmentConfig(photometric=cfg.photometric))
     maps = paint_labels(rects, depth.shape, heights_m=s.heights_m,
@@ -221,6 +223,11 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     """
     if not samples:
         raise ValueError("no training samples")
+    if not 0.0 <= cfg.glass_erase_p <= 1.0:
+        raise ValueError(f"glass_erase_p must lie in [0, 1], got {cfg.glass_erase_p}")
+    if cfg.glass_erase_p > 0 and not any(getattr(s, "glass_mask", None) is not None for s in samples):
+        log.warning("glass_erase_p=%s but no sample has a glass mask (a cache made before masks?): "
+                    "nothing will be erased", cfg.glass_erase_p)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
