@@ -40,6 +40,22 @@ def test_make_example_erases_the_glass_with_its_probability():
         train(toy_samples(2), TrainConfig(glass_erase_p=1.5), "unused")
 
 
+def test_make_example_drops_the_colour_image_with_its_probability():
+    s = toy_samples(1)[0]  # a red box on a grey table
+    spec, heads = input_spec("fsg"), ("quality",)
+    cfg = dict(photometric=False)
+    x0, y0, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**cfg))
+    x1, y1, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**cfg, rgb_drop_p=1.0))
+    rgb0, rgb1 = x0[1:], x1[1:]  # channels: depth, r, g, b
+    assert np.ptp(rgb0) > 0.3 and np.ptp(rgb1) < 0.01  # the box stands out; dropped, one flat colour
+    assert np.array_equal(x0[0], x1[0]) and np.array_equal(y0, y1)  # depth and labels untouched
+    xd, _, _ = make_example(s, input_spec("ggcnn2-depth"), heads, np.random.default_rng(0),
+                            TrainConfig(**cfg, rgb_drop_p=1.0))  # a depth model has no colour to drop
+    assert xd.shape[0] == 1
+    with pytest.raises(ValueError, match="rgb_drop_p"):
+        train(toy_samples(2), TrainConfig(rgb_drop_p=-0.1), "unused")
+
+
 def test_short_training_lowers_loss_on_fixed_batch():
     torch.manual_seed(0)
     samples = toy_samples(4, seed=1)

@@ -20,6 +20,11 @@ stands for clear glass that a depth camera does not see at all (an active-stereo
 through it to the table; other cameras return nothing there): the depth over the transparent
 objects' pixels, grown by `GLASS_ERASE_GROW_PX`, is replaced by the surface inpainted from around it
 (the table behind), so the network must find such glass from the colour image alone.
+
+`drop_rgb` (after the photometric step; `TrainConfig.rgb_drop_p`) is the other modality's dropout:
+the colour image becomes one flat colour, its own mean, so the network also learns to find objects
+from the depth alone (where the colour image says nothing, or misleads: an object the table's
+colour, a busy table pattern).
 """
 
 from __future__ import annotations
@@ -146,3 +151,9 @@ def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_
         return out
     out[m > 0] = 0.0
     return inpaint_depth(out)
+
+
+def drop_rgb(rgb: np.ndarray) -> np.ndarray:
+    """rgb (H, W, 3 uint8) as one flat colour, its mean: no colour information left."""
+    mean = np.rint(np.asarray(rgb, np.float32).reshape(-1, 3).mean(axis=0))
+    return np.broadcast_to(mean.astype(np.uint8), rgb.shape).copy()

@@ -26,6 +26,7 @@ def _train(args) -> int:
                       max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                       height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
                       height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
+                      rgb_drop_p=args.rgb_drop,
                       doconv=False if args.no_doconv else None, photometric=not args.no_photometric)
     import shlex
 
@@ -148,6 +149,9 @@ def register(subparsers) -> None:
     p.add_argument("--glass-erase", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's transparent objects are erased from "
                         "its depth (inpainted from the table around them): clear glass the camera does not see")
+    p.add_argument("--rgb-drop", type=float, default=0.0, metavar="P",
+                   help="probability (0..1) that an augmented sample's colour image is made one flat colour "
+                        "(modality dropout: the network also learns to find objects from the depth alone)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in OUT from OUT/last.pt (same settings; --epochs, --max-minutes, "
                         "--threads, --patience may change)")

@@ -27,7 +27,8 @@ class TrainConfig:
     schedule, seeds, the validation share (0..1), early-stopping patience (epochs), the training
     window (px of the 300 x 300 input), CPU threads, bf16 autocast, augmentation, a time cap
     (minutes, per invocation), the label scales (px, m), the height losses' weights and the share of
-samples whose glass is erased from the depth (fsg.train.augment.erase_glass)."""
+samples whose glass is erased from the depth (fsg.train.augment.erase_glass) and the share whose
+colour image is dropped (fsg.train.augment.drop_rgb)."""
 
     model: str = "fsg"
     epochs: int = 30
@@ -51,6 +52,7 @@ samples whose glass is erased from the depth (fsg.train.augment.erase_glass)."""
     height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
     glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
+    rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
 
 
 #: TrainConfig fields a resumed run may change (they do not alter the epochs already run).

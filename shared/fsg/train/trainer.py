@@ -2,7 +2,8 @@
 
 Samples (fsg.train.datasets.GraspSample, pre-processed crops held in memory) are augmented
 online (fsg.train.augment: with probability `glass_erase_p` the glass erased from the depth, then
-geometry, then colour, light, noise and depth disturbances unless `photometric` is off), labels painted from the transformed rectangles (fsg.train.labels)
+geometry, then colour, light, noise and depth disturbances unless `photometric` is off, then with
+probability `rgb_drop_p` the colour image flattened), labels painted from the transformed rectangles (fsg.train.labels)
 and normalised with the service's fsg.preprocess.normalise_input using the model card's input
 spec. To save CPU time, training steps see a random `train_crop` x `train_crop` window (default
 160 px, around a random grasp) of the normalised 300 x 300 input; the network is fully
@@ -40,7 +41,7 @@ import torch
 from fsg.model import LOGVAR_MAX, LOGVAR_MIN, SPECS, build_model
 from fsg.preprocess import normalise_input
 
-from .augment import AugmentConfig, augment, erase_glass
+from .augment import AugmentConfig, augment, drop_rgb, erase_glass
 from .checkpoints import (
     load_resume_state,
     rng_states,
@@ -91,6 +92,8 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
             depth = erase_glass(depth, s.glass_mask)
         rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra,
                                            AugmentConfig(photometric=cfg.photometric))
+        if cfg.rgb_drop_p > 0 and rgb is not None and "r" in spec["channels"] and rng.random() < cfg.rgb_drop_p:
+            rgb = drop_rgb(rgb)
     maps = paint_labels(rects, depth.shape, heights_m=s.heights_m,
                         height_map_m=extra[0] if (extra and s.heights_m is None) else None,
                         width_scale_px=cfg.width_scale_px, height_scale_m=cfg.height_scale_m)
@@ -223,8 +226,9 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     """
     if not samples:
         raise ValueError("no training samples")
-    if not 0.0 <= cfg.glass_erase_p <= 1.0:
-        raise ValueError(f"glass_erase_p must lie in [0, 1], got {cfg.glass_erase_p}")
+    for name in ("glass_erase_p", "rgb_drop_p"):
+        if not 0.0 <= getattr(cfg, name) <= 1.0:
+            raise ValueError(f"{name} must lie in [0, 1], got {getattr(cfg, name)}")
     if cfg.glass_erase_p > 0 and not any(getattr(s, "glass_mask", None) is not None for s in samples):
         log.warning("glass_erase_p=%s but no sample has a glass mask (a cache made before masks?): "
                     "nothing will be erased", cfg.glass_erase_p)
