@@ -4,6 +4,7 @@ import math
 
 import cv2
 import numpy as np
+import pytest
 from fsg.train.datasets import (
     detect_format,
     iter_dataset,
@@ -78,3 +79,24 @@ def test_shift_rects_and_bad_dir(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="does not exist"):
         iter_dataset(tmp_path / "nope")
+
+
+def test_cache_round_trip_and_a_stale_cache_is_made_again(tmp_path, caplog):
+    import pickle
+
+    from fsg.train.datasets import load_cache, load_samples_cached, save_cache
+
+    from .toydata import toy_samples
+
+    samples = toy_samples(2)
+    path = tmp_path / "c.pkl"
+    save_cache(samples, path)
+    back = load_cache(path)
+    assert [s.scene_id for s in back] == [s.scene_id for s in samples] and np.array_equal(back[0].depth, samples[0].depth)
+    assert not list(tmp_path.glob("*.tmp"))
+    with open(path, "wb") as f:  # a cache of the old format: a bare list of samples without glass masks
+        pickle.dump(samples, f)
+    assert load_cache(path) is None
+    with pytest.raises(FileNotFoundError):  # stale: made again from the data, which is not there
+        load_samples_cached(tmp_path / "missing", cache=path)
+    assert "older version" in caplog.text

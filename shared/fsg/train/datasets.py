@@ -209,30 +209,45 @@ def load_samples(data_dir: str | Path, fmt: str = "auto", limit: int | None = No
 
 # ----------------------------------------------------------------------------- cache
 
+#: what a cache's samples hold; a cache of another version is stale and made again
+#: (2: `GraspSample.glass_mask`, session 8; 1: a bare list of samples, before)
+CACHE_VERSION = 2
+
+
 def save_cache(samples: list[GraspSample], path: str | Path) -> None:
     """Pickle the pre-processed samples (a few hundred MB for a few thousand scenes)."""
     import pickle
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    tmp = str(path) + ".tmp"
+    tmp = f"{path}.{os.getpid()}.tmp"  # two processes making the same cache never share a file
     with open(tmp, "wb") as f:
-        pickle.dump(samples, f, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.dump({"cache_version": CACHE_VERSION, "samples": samples}, f, protocol=pickle.HIGHEST_PROTOCOL)
     os.replace(tmp, path)
 
 
-def load_cache(path: str | Path) -> list[GraspSample]:
+def load_cache(path: str | Path) -> list[GraspSample] | None:
+    """The samples of a cache written by `save_cache`, or None when it is of another version."""
     import pickle
 
     with open(path, "rb") as f:
-        return pickle.load(f)
+        obj = pickle.load(f)
+    if isinstance(obj, list):  # version 1: samples without glass masks
+        obj = {"cache_version": 1, "samples": obj}
+    if obj.get("cache_version") != CACHE_VERSION:
+        return None
+    return obj["samples"]
 
 
 def load_samples_cached(data_dir, fmt="auto", limit=None, cache: str | Path | None = None,
                         resolution_m: float | None = DEFAULT_GROUND_RESOLUTION_M) -> list[GraspSample]:
-    """`load_samples`, through a pickle cache at `cache` (made if missing; one cache per resolution)."""
+    """`load_samples`, through a pickle cache at `cache` (made if missing or of another
+    `CACHE_VERSION`; one cache per resolution)."""
     if cache is not None and Path(cache).exists():
-        log.info("using pre-processed cache %s", cache)
-        return load_cache(cache)
+        samples = load_cache(cache)
+        if samples is not None:
+            log.info("using pre-processed cache %s", cache)
+            return samples
+        log.warning("cache %s was made by an older version of the samples: making it again", cache)
     samples = load_samples(data_dir, fmt, limit, resolution_m=resolution_m)
     if cache is not None:
         save_cache(samples, cache)
