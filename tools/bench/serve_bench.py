@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fsg.grasp_client import npy_bytes
+from fsg.grasp_client import depth_to_z16, npy_bytes
 from fsg.net import free_port, wait_http
 from fsg.ort_session import add_runtime_args
 
@@ -67,12 +67,13 @@ UPLOADS = {"png": "PNG rgb + 16-bit PNG depth", "npy": ".npy uint8 rgb + .npy ui
 
 
 def encode_request(rgb: np.ndarray, depth: np.ndarray, camera: dict | None = None, upload: str = "png") -> dict:
-    """The multipart parts of one frame (depth in metres, sent in mm: depth_scale 0.001) in the
-    `upload` formats of UPLOADS; both carry the same pixels."""
+    """The multipart parts of one frame (depth in metres, sent as uint16 in units of the camera's
+    depth_scale, 1 mm by default: fsg.grasp_client.depth_to_z16) in the `upload` formats of UPLOADS;
+    both carry the same pixels."""
     import cv2
 
-    z16 = np.round(depth * 1000).astype(np.uint16)
     cam = camera or D435_CAMERA
+    z16 = depth_to_z16(depth, float(cam.get("depth_scale", 0.001)))
     camera_part = ("camera.json", json.dumps(cam), "application/json")
     if upload == "npy":
         return {"rgb": ("rgb.npy", npy_bytes(np.ascontiguousarray(rgb, np.uint8)), "application/octet-stream"),
