@@ -5,7 +5,7 @@
 #      the stereo sensor, 1-6 objects), train split seed 11 (TRAIN_SCENES), and the layout's unseen-object
 #      test split seed 2 (TEST_SCENES), unless data/train6 and data/test5 already exist (FORCE_DATA=1
 #      regenerates them; the layout world is byte-identical in fsg-sim-5 and 6, hence test5);
-#   2. for fsg, ggcnn2-rgbd, ggcnn2-depth: train (2 threads, bf16 autocast) -> fold DO-Conv ->
+#   2. for fsg, ggcnn2-rgbd, ggcnn2-depth: train (2 threads, bf16 autocast where the CPU has AMX or AVX-512 bf16, else fp32) -> fold DO-Conv ->
 #      ONNX export + parity -> `fsg eval` on the test split -> models/<name>.onnx + models/<name>.json.
 # Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (30), MAX_MIN (a safety time cap per model),
 #      FSG_HEIGHT_WEIGHT (the height MSE's weight in FSG's loss).
@@ -33,7 +33,7 @@ mkdir -p runs/cache models runs/make
 rm -f runs/cache/train6.pkl runs/cache/test5.pkl  # pre-processed views of THIS data, rebuilt once
 # The shipped run: every model the same EPOCHS (30; 15 until session 6: docs/bench/ab_session7_epochs.md),
 # Adam cosine-annealed to 5 % of lr 1e-3 over them, batch 32, seed 0, no early stopping (patience = EPOCHS;
-# the best validation epoch is kept), bf16 autocast, augmentation with the
+# the best validation epoch is kept), bf16 autocast (fp32 on CPUs without native bf16), augmentation with the
 # photometric step (fsg.train.augment). The networks see the metric view (fsg.view, 1.4 mm/px).
 # FSG trains with plain convolutions (--no-doconv; DO-Conv folds into plain ones for inference anyway):
 # with DO-Conv 50-69 % of the ReLU channels of its layers 4-8 died and it reached 45 % top-1 on the

@@ -9,7 +9,7 @@ import pytest
 import torch
 from fsg.model import build_model
 from fsg.model.export import load_checkpoint
-from fsg.train.config import TrainConfig
+from fsg.train.config import TrainConfig, resolve_bf16
 from fsg.train.trainer import input_spec, make_example, map_losses, train
 
 from .toydata import toy_samples
@@ -75,14 +75,16 @@ def test_short_training_lowers_loss_on_fixed_batch():
     heads = model.output_names  # + height_logvar, learnt without a label map
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
 
+    bf16 = resolve_bf16(None)  # bf16 where this CPU computes it natively (as training does), else fp32
+
     def loss_now():
-        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             return float(sum(map_losses(model(x), y, heads, hw).values()))
 
     model.train()
     first = loss_now()
     for _ in range(25):
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             ls = map_losses(model(x), y, heads, hw)
         opt.zero_grad()
         sum(ls.values()).backward()
@@ -181,6 +183,27 @@ def test_resumed_run_equals_the_uninterrupted_one(tmp_path):
     # resuming a run that reached its epochs runs nothing
     again = train(samples, TrainConfig(epochs=4, **TOY), tmp_path / "cut", progress=False, resume=True)
     assert again["epochs"] == 4 and again["stop_reason"] == "epoch_limit"
+
+
+def test_bf16_autocast_auto_follows_the_cpu_and_a_resumed_run(tmp_path, monkeypatch):
+    """auto = bf16 only where the CPU computes it natively; a resumed run keeps its recorded choice."""
+    assert resolve_bf16(None, flags=frozenset({"avx512f", "amx_tile", "amx_bf16"})) is True
+    assert resolve_bf16(None, flags=frozenset({"avx2", "avx512f"})) is False  # emulated there: fp32
+    assert resolve_bf16(False, recorded=True, flags=frozenset({"amx_bf16"})) is False  # a given choice wins
+    assert resolve_bf16(None, recorded=True, flags=frozenset({"avx2"})) is True
+    samples = toy_samples(4, seed=6)
+    toy = {**TOY, "model": "ggcnn2-depth"}
+    first = train(samples, TrainConfig(epochs=1, bf16=False, **toy), tmp_path / "run", progress=False)
+    assert first["config"]["bf16"] is False
+    # on a CPU with native bf16, auto alone would pick bf16 and the resume would refuse the change
+    monkeypatch.setattr("fsg.ort_session.cpu_flags", lambda *a: frozenset({"amx_bf16"}))
+    more = train(samples, TrainConfig(epochs=2, **toy), tmp_path / "run", progress=False, resume=True)
+    assert more["config"]["bf16"] is False and more["epochs"] == 2
+    fresh = train(samples, TrainConfig(epochs=1, lr=0.0, **toy), tmp_path / "fresh", progress=False)
+    assert fresh["config"]["bf16"] is True  # recorded resolved, never None
+    monkeypatch.setattr("fsg.ort_session.cpu_flags", lambda *a: frozenset({"avx2"}))
+    with pytest.raises(ValueError, match="bf16"):  # an explicit other choice is still refused on resume
+        train(samples, TrainConfig(epochs=2, bf16=False, **toy), tmp_path / "fresh", progress=False, resume=True)
 
 
 def test_time_cap_early_stopping_and_resume_checks(tmp_path):

@@ -13,6 +13,13 @@ log = logging.getLogger(__name__)
 MODEL_CHOICES = ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")
 
 
+def _bf16_choice(args) -> bool | None:
+    """--autocast / --no-bf16 -> TrainConfig.bf16 (None: auto, resolved by the trainer)."""
+    if args.no_bf16 or args.autocast == "fp32":
+        return False
+    return True if args.autocast == "bf16" else None
+
+
 def _train(args) -> int:
     from .checkpoints import record_command
     from .config import TrainConfig
@@ -22,7 +29,7 @@ def _train(args) -> int:
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
     cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       seed=args.seed, val_fraction=args.val_fraction, patience=args.patience,
-                      train_crop=args.train_crop, threads=args.threads, bf16=not args.no_bf16,
+                      train_crop=args.train_crop, threads=args.threads, bf16=_bf16_choice(args),
                       max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                       height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
                       height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
@@ -134,7 +141,10 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--max-minutes", type=float, default=None,
                    help="time cap of this invocation: stop after the epoch that passes it (last.pt kept)")
-    p.add_argument("--no-bf16", action="store_true", help="train in float32 instead of bf16 autocast")
+    p.add_argument("--autocast", choices=("auto", "bf16", "fp32"), default="auto",
+                   help="bf16 autocast or fp32; auto: bf16 where the CPU has AMX or AVX-512 bf16 (else it is "
+                        "emulated, about 13x slower than fp32), a resumed run's own choice")
+    p.add_argument("--no-bf16", action="store_true", help="= --autocast fp32")
     p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss")
     p.add_argument("--no-doconv", action="store_true", help="train FSG with plain convolutions (A/B of DO-Conv)")
     p.add_argument("--no-photometric", action="store_true",

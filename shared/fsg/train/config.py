@@ -42,7 +42,7 @@ colour image is dropped (fsg.train.augment.drop_rgb)."""
     patience: int = 6
     train_crop: int = 160
     threads: int = 2
-    bf16: bool = True
+    bf16: bool | None = None  # bf16 autocast; None = auto (`resolve_bf16`), recorded resolved
     augment: bool = True
     photometric: bool = True  # colour / light / noise / depth-disturbance step of the augmentation
     max_minutes: float | None = None
@@ -53,6 +53,20 @@ colour image is dropped (fsg.train.augment.drop_rgb)."""
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
     glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
     rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
+
+
+def resolve_bf16(choice: bool | None, recorded: bool | None = None, flags: frozenset[str] | None = None) -> bool:
+    """bf16 autocast or not: `choice` where given; else a resumed run's `recorded` choice; else bf16 only
+    where the CPU computes it natively (AMX or AVX-512 bf16, `fsg.ort_session.cpu_has_bf16`). Elsewhere
+    PyTorch emulates bf16: a training step of FSG (batch 32, 160 px, 1 thread) took 65 s against 4.8 s
+    in fp32 on an AVX2-only AMD EPYC, while on AMX bf16 is about 2.5x faster than fp32."""
+    if choice is not None:
+        return bool(choice)
+    if recorded is not None:
+        return bool(recorded)
+    from fsg.ort_session import cpu_has_bf16
+
+    return cpu_has_bf16(flags)
 
 
 #: TrainConfig fields a resumed run may change (they do not alter the epochs already run).

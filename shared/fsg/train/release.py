@@ -107,7 +107,7 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
         "loss": "sum of per-map MSE (height only where labelled)" + (
             "; height_logvar: Gaussian NLL of the detached height residual" if "height_logvar" in model.spec.heads
             else ""),
-        "optimizer": "Adam", "autocast": "bf16 (CPU)" if cfg.bf16 else "fp32",
+        "optimizer": "Adam", "autocast": "bf16 (CPU)" if summary["config"].get("bf16", True) else "fp32",
         "epochs": summary["epochs"], "best_epoch": summary["best_epoch"],
         "stop_reason": summary.get("stop_reason"),
         "best_val_loss": summary["best_val_loss"], "n_train": summary["n_train"], "n_val": summary["n_val"],

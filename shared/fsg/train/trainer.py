@@ -32,7 +32,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,13 +44,14 @@ from fsg.preprocess import normalise_input
 from .augment import AugmentConfig, augment, drop_rgb, erase_glass
 from .checkpoints import (
     load_resume_state,
+    recorded_bf16,
     rng_states,
     samples_fingerprint,
     save_atomic,
     set_rng_states,
     write_atomic,
 )
-from .config import TrainConfig, epoch_lr
+from .config import TrainConfig, epoch_lr, resolve_bf16
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
 
@@ -175,7 +176,7 @@ def evaluate_loss(model, samples, idx, cfg, spec) -> dict[str, float]:
     heads = model.output_names
     model.eval()
     tot, n = {}, 0
-    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=resolve_bf16(cfg.bf16)):
         for x, y, hw in batches(samples, idx, cfg, spec, heads, None, None):
             ls = map_losses(model(x), y, heads, hw, cfg.height_loss_region)
             for k, v in ls.items():
@@ -234,6 +235,11 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
                     "nothing will be erased", cfg.glass_erase_p)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if cfg.bf16 is None:  # auto: the resumed run's own choice, else what this CPU computes natively
+        cfg = replace(cfg, bf16=resolve_bf16(None, recorded_bf16(out / "last.pt") if resume else None))
+        if not cfg.bf16:
+            log.info("%s: training in fp32 (this CPU has no native bf16, AMX or AVX-512 bf16, where bf16 "
+                     "autocast is emulated and many times slower)", cfg.model)
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
     model = build_model(cfg.model, cfg.doconv)
