@@ -15,6 +15,11 @@ the provider and precision the session really runs on. Used by the service's mod
   provider in fp32 (OpenVINO fp32 is not faster than the CPU provider on the 2-core development
   machine: 38 against 30 ms for fsg.onnx).
 
+An OpenVINO bf16 session asked for on a CPU without native bf16 runs, and is reported, as fp32 (the CPU
+plugin ignores the hint there: its maps equal the fp32 session's to 1e-5), with one warning. On such a
+CPU (an AVX2-only AMD EPYC, 2 cores) OpenVINO fp32 took 0.85-0.89x the CPU provider's time for fsg.onnx;
+`auto` keeps the CPU provider there all the same (on the Intel development machine it was the faster).
+
 An OpenVINO session that cannot start (provider not installed, device absent, refused options)
 falls back to the CPU provider in fp32 with one warning log line.
 """
@@ -158,6 +163,11 @@ def make_session(path: str | Path, provider: str = "auto", precision: str = "aut
     import onnxruntime as ort
 
     prov, prec = resolve(provider, precision, bf16_parity)
+    if prov == "openvino" and prec == "bf16" and device.split(".")[0] == "CPU" and not cpu_has_bf16():
+        # OpenVINO's CPU plugin ignores the bf16 hint there and computes fp32: say so, and report fp32
+        log.warning("%s: this CPU has no native bf16 (AMX or AVX-512 bf16): OpenVINO runs it in fp32",
+                    Path(path).name)
+        prec = "fp32"
     so = _options(threads)
     if prov == "openvino":
         reason = _openvino_unavailable(device)

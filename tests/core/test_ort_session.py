@@ -133,3 +133,17 @@ def test_auto_runs_openvino_bf16_close_to_cpu_fp32():
     assert sess.get_providers()[0] == "OpenVINOExecutionProvider"
     got = sess.run(None, {"input": x})
     assert max(float(np.abs(a - b).max()) for a, b in zip(got, ref)) < 0.1  # bf16, not another network
+
+
+@pytest.mark.skipif(not openvino_available(), reason="the OpenVINO build of onnxruntime is not installed here")
+def test_openvino_bf16_without_native_bf16_runs_and_reports_fp32(monkeypatch):
+    """On a CPU without AMX / AVX-512 bf16 the CPU plugin ignores the bf16 hint: the session says fp32."""
+    monkeypatch.setattr("fsg.ort_session.cpu_flags", lambda *a: PLAIN)
+    path = MODELS / "ggcnn2-depth.onnx"
+    (sess, provider, precision), warns = _one_warning(lambda: make_session(path, "openvino", "bf16", 1))
+    assert (provider, precision) == ("openvino", "fp32") and sess.get_providers()[0] == "OpenVINOExecutionProvider"
+    assert len(warns) == 1 and "no native bf16" in warns[0].getMessage()
+    x = np.random.default_rng(1).normal(0, 0.3, (1, 1, 300, 300)).astype(np.float32)
+    ref = make_session(path, "cpu", "fp32", 1).session.run(None, {"input": x})
+    got = sess.run(None, {"input": x})
+    assert max(float(np.abs(a - b).max()) for a, b in zip(got, ref)) < 1e-3  # fp32 both

@@ -370,9 +370,9 @@ def _cpu(lv: dict) -> str:
 
 def format_table(r: dict) -> str:
     """The run as one table: the bare sessions, then POST /grasp at each concurrency, each p50 also
-    as a multiple of the bare CPU fp32 and the bare OpenVINO bf16 session's."""
+    as a multiple of each bare session's (CPU fp32, OpenVINO bf16)."""
     bare = r["bare_sessions_ms"]
-    yard = [k for k in ("cpu-fp32", "openvino-bf16") if k in bare]
+    yard = list(bare)  # cpu-fp32, openvino-bf16 (openvino-fp32 on a CPU without native bf16), the service's
     lines = [f"POST /grasp latency, model {r['model']}{' (random weights)' if r['random_weights'] else ''}, "
              f"service on {r['provider']} {r['precision']}, {r['requests_per_level']} requests per level, "
              f"intra-op threads {r['intra_op_threads']}, server workers {r['server_workers']}, processes "
