@@ -102,12 +102,14 @@ def test_the_page_shows_the_frame_the_grasps_the_job_and_stops_it(browser, sim_c
         page.wait_for_selector("#grasps tbody tr.top", timeout=60_000)
         rows = page.eval_on_selector_all("#grasps tbody tr", "rs => rs.map(r => r.children[0].textContent)")
         assert rows[0] == "1" and len(rows) >= 1
-        # the grasps are drawn on the frame: green (rank 1) pixels on the overlay canvas
-        green = page.evaluate("""() => { const c = document.getElementById('overlay');
+        # the grasps are drawn on the frame: green (rank 1) pixels on the overlay canvas, once the
+        # planned frame's image has arrived (the table is filled first; a loaded machine took longer)
+        green_js = """() => { const c = document.getElementById('overlay');
             const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0;
             for (let i = 0; i < d.length; i += 4) if (d[i + 1] > 200 && d[i] < 50 && d[i + 3] > 0) n++;
-            return n; }""")
-        assert green > 20
+            return n; }"""
+        page.wait_for_function(f"({green_js})() > 20", timeout=60_000)
+        assert page.evaluate(green_js) > 20
 
         assert not page.is_disabled("#btn-execute")
         page.click("#btn-execute")
