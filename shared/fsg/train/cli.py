@@ -9,32 +9,20 @@ from pathlib import Path
 
 from fsg.ort_session import add_runtime_args
 
+from .recipe_args import add_recipe_args
+
 log = logging.getLogger(__name__)
 MODEL_CHOICES = ("fsg", "ggcnn2-rgbd", "ggcnn2-depth")
 
 
-def _bf16_choice(args) -> bool | None:
-    """--autocast / --no-bf16 -> TrainConfig.bf16 (None: auto, resolved by the trainer)."""
-    if args.no_bf16 or args.autocast == "fp32":
-        return False
-    return True if args.autocast == "bf16" else None
-
-
 def _train(args) -> int:
     from .checkpoints import record_command
-    from .config import TrainConfig
     from .datasets import load_samples_cached
+    from .recipe_args import config_from_args
     from .trainer import train
 
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
-    cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                      seed=args.seed, val_fraction=args.val_fraction, patience=args.patience,
-                      train_crop=args.train_crop, threads=args.threads, bf16=_bf16_choice(args),
-                      max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
-                      height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
-                      height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
-                      rgb_drop_p=args.rgb_drop,
-                      doconv=False if args.no_doconv else None, photometric=not args.no_photometric)
+    cfg = config_from_args(args)
     import shlex
 
     cmd = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
@@ -131,37 +119,7 @@ def register(subparsers) -> None:
     p.add_argument("--model", required=True, choices=MODEL_CHOICES)
     _data_args(p)
     p.add_argument("--out", required=True, help="output directory (checkpoints, history)")
-    p.add_argument("--epochs", type=int, default=30, help="epoch limit of the run (all sessions together)")
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=3e-3)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--val-fraction", type=float, default=0.1)
-    p.add_argument("--patience", type=int, default=6, help="early stopping: epochs without val improvement")
-    p.add_argument("--train-crop", type=int, default=160, help="training window (px) of the 300 px input")
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--max-minutes", type=float, default=None,
-                   help="time cap of this invocation: stop after the epoch that passes it (last.pt kept)")
-    p.add_argument("--autocast", choices=("auto", "bf16", "fp32"), default="auto",
-                   help="bf16 autocast or fp32; auto: bf16 where the CPU has AMX or AVX-512 bf16 (else it is "
-                        "emulated, about 13x slower than fp32), a resumed run's own choice")
-    p.add_argument("--no-bf16", action="store_true", help="= --autocast fp32")
-    p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss")
-    p.add_argument("--no-doconv", action="store_true", help="train FSG with plain convolutions (A/B of DO-Conv)")
-    p.add_argument("--no-photometric", action="store_true",
-                   help="geometric augmentation only (no colour, light, noise or depth disturbance)")
-    p.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant",
-                   help="cosine: anneal the learning rate to 5%% of --lr over --epochs")
-    p.add_argument("--height-nll-weight", type=float, default=1.0,
-                   help="weight of the height log-variance's Gaussian NLL (fsg)")
-    p.add_argument("--height-loss-region", choices=("map", "grasps"), default="map",
-                   help="average the height losses over the whole map (label 0 off the grasps; default) or "
-                        "over the labelled grasp pixels only, where h* is read")
-    p.add_argument("--glass-erase", type=float, default=0.0, metavar="P",
-                   help="probability (0..1) that an augmented sample's transparent objects are erased from "
-                        "its depth (inpainted from the table around them): clear glass the camera does not see")
-    p.add_argument("--rgb-drop", type=float, default=0.0, metavar="P",
-                   help="probability (0..1) that an augmented sample's colour image is made one flat colour "
-                        "(modality dropout: the network also learns to find objects from the depth alone)")
+    add_recipe_args(p)
     p.add_argument("--resume", action="store_true",
                    help="continue the run in OUT from OUT/last.pt (same settings; --epochs, --max-minutes, "
                         "--threads, --patience may change)")

@@ -50,11 +50,10 @@ def _dataset_meta(d) -> dict:
     return {}
 
 
-def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs", epochs=30,
-            max_minutes=None, seed=0, train_crop=160, threads=2, patience=6, lr=3e-3,
-            train_cache=None, test_cache=None, command: str | None = None, skip_train: bool = False,
-            resume: bool = False, height_loss_weight: float = 1.0, height_nll_weight: float = 1.0) -> dict:
-    """Train (or with skip_train reuse, with resume continue) RUNS/NAME, export, check, evaluate, write the card."""
+def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", train_cache=None, test_cache=None,
+            command: str | None = None, skip_train: bool = False, resume: bool = False, threads: int = 2) -> dict:
+    """Train `cfg` (a TrainConfig; or with skip_train reuse, with resume continue) RUNS/<cfg.model>, export,
+    check, evaluate on `threads` onnxruntime threads, write the card."""
     import torch
 
     from fsg.bench.model_bench import check_bf16
@@ -64,16 +63,13 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
 
     from .cards import base_card, write_card
     from .checkpoints import record_command
-    from .config import TrainConfig
     from .datasets import load_samples_cached
     from .evaluate import evaluate_model, format_table
     from .trainer import input_spec, train
 
     command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
+    name = cfg.model
     run = Path(runs_dir) / name
-    cfg = TrainConfig(model=name, epochs=epochs, seed=seed, train_crop=train_crop, threads=threads,
-                      patience=patience, lr=lr, max_minutes=max_minutes, height_loss_weight=height_loss_weight,
-                      height_nll_weight=height_nll_weight)
     t0 = time.time()
     if skip_train and not (run / "summary.json").exists():
         raise SystemExit(f"fsg release --skip-train: {run} has no summary.json (the training has not finished); "
@@ -111,7 +107,7 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
         "epochs": summary["epochs"], "best_epoch": summary["best_epoch"],
         "stop_reason": summary.get("stop_reason"),
         "best_val_loss": summary["best_val_loss"], "n_train": summary["n_train"], "n_val": summary["n_val"],
-        "wall_time_s": summary["wall_time_s"], "torch_threads": threads, "torch_version": torch.__version__,
+        "wall_time_s": summary["wall_time_s"], "torch_threads": summary["config"].get("threads", threads), "torch_version": torch.__version__,
         "command": command,
     }
     card["onnx_sha256"] = sha256_file(onnx_path)
@@ -131,31 +127,25 @@ def release(name: str, train_dir, test_dir, models_dir="models", runs_dir="runs"
 
 
 def _release(args) -> int:
-    release(args.model, args.train, args.test, args.models, args.runs, args.epochs, args.max_minutes,
-            args.seed, args.train_crop, args.threads, args.patience, args.lr, args.train_cache, args.test_cache,
-            skip_train=args.skip_train, resume=args.resume, height_loss_weight=args.height_weight,
-            height_nll_weight=args.height_nll_weight)
+    from .recipe_args import config_from_args
+
+    release(config_from_args(args), args.train, args.test, args.models, args.runs, args.train_cache,
+            args.test_cache, skip_train=args.skip_train, resume=args.resume, threads=args.threads)
     return 0
 
 
 def register(subparsers) -> None:
+    from .recipe_args import add_recipe_args
+
     p = subparsers.add_parser("release", help="train, export, evaluate a model and write its card into models/")
     p.add_argument("--model", required=True, choices=["fsg", "ggcnn2-rgbd", "ggcnn2-depth"])
     p.add_argument("--train", required=True)
     p.add_argument("--test", required=True)
     p.add_argument("--models", default="models")
     p.add_argument("--runs", default="runs")
-    p.add_argument("--epochs", type=int, default=30)
-    p.add_argument("--max-minutes", type=float, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--train-crop", type=int, default=160)
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--patience", type=int, default=6)
-    p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--train-cache", default=None)
     p.add_argument("--test-cache", default=None)
     p.add_argument("--skip-train", action="store_true", help="reuse the finished run RUNS/NAME (best.pt, summary.json); an error while it has no summary.json")
     p.add_argument("--resume", action="store_true", help="continue the training run RUNS/NAME from its last.pt")
-    p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE (fsg)")
-    p.add_argument("--height-nll-weight", type=float, default=1.0, help="weight of the height log-variance NLL (fsg)")
+    add_recipe_args(p)  # the same training options as fsg train
     p.set_defaults(func=_release)
