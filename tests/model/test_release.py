@@ -106,3 +106,28 @@ def test_command_log_lists_a_killed_session(tmp_path):
     (old / "summary.json").write_text(json.dumps({"command": "fsg train --epochs 15"}))
     assert record_command(old, "fsg train --resume", resume=True) == "fsg train --epochs 15 && fsg train --resume"
     assert (old / "commands.txt").read_text().splitlines() == ["fsg train --epochs 15", "fsg train --resume"]
+
+
+def test_no_bf16_verdict_from_a_session_that_ran_fp32(monkeypatch):
+    """On a CPU without native bf16 OpenVINO computes fp32: release records no bf16 parity from it."""
+    from pathlib import Path
+
+    from fsg.bench.model_bench import check_bf16
+    from fsg.ort_session import openvino_available
+    from fsg.train.evaluate import evaluate_model
+
+    from .toydata import toy_samples
+
+    if not openvino_available():
+        import pytest
+
+        pytest.skip("the OpenVINO build of onnxruntime is not installed here")
+    models = Path(__file__).resolve().parents[2] / "models"
+    onnx, card = models / "ggcnn2-depth.onnx", json.loads((models / "ggcnn2-depth.json").read_text())
+    samples = toy_samples(2, seed=7)
+    ref = {"test": evaluate_model(onnx, samples, card, 1, False)}
+    monkeypatch.setattr("fsg.ort_session.cpu_flags", lambda *a: frozenset({"avx2"}))
+    assert check_bf16(onnx, card, {"test": samples}, ref, 1) is None
+    monkeypatch.setattr("fsg.ort_session.cpu_flags", lambda *a: frozenset({"avx2", "amx_bf16"}))
+    rec = check_bf16(onnx, card, {"test": samples}, ref, 1)  # told it has bf16: a record (bf16 or not, here)
+    assert rec is not None and rec["precision"] == "bf16" and set(rec["checks"]) == {"test"}

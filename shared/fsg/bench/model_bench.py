@@ -115,13 +115,14 @@ def runtime_record(ref: dict[str, dict], bf16: dict[str, dict], onnx_sha256: str
 
 def check_bf16(onnx_path: Path, card: dict, suites: dict[str, list], ref: dict[str, dict], threads: int) -> dict | None:
     """The `runtime` record of `onnx_path` (fsg release): OpenVINO bf16 scored on `suites` against the CPU
-    fp32 metrics `ref`; None where no OpenVINO bf16 session starts or there is nothing to score."""
+    fp32 metrics `ref`; None where no OpenVINO bf16 session starts (no provider, or a CPU without native
+    bf16, where OpenVINO runs fp32) or there is nothing to score."""
     from ..train.evaluate import evaluate_model
 
     if not any(suites.values()):
         return None
     bf16 = {k: evaluate_model(onnx_path, v, card, threads, False, "openvino", "bf16") for k, v in suites.items() if v}
-    if any(m["provider"] != "openvino" for m in bf16.values()):
+    if any((m["provider"], m["precision"]) != ("openvino", "bf16") for m in bf16.values()):
         return None
     return runtime_record({k: ref[k] for k in bf16}, bf16, card.get("onnx_sha256", ""))
 
