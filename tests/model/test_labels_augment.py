@@ -139,33 +139,3 @@ def test_erase_glass_replaces_the_glass_by_the_table_around_it():
     assert np.array_equal(out[far], depth[far])  # only the grown mask changes
     assert np.array_equal(erase_glass(depth, np.zeros_like(mask)), depth)
     assert np.array_equal(erase_glass(depth, np.ones_like(mask)), depth)  # no table left to fill from
-
-
-def test_erase_glass_with_texture_is_as_rough_as_the_table_around_it():
-    """A plain inpainting leaves a smooth patch in a noisy table; with rng the patch gets the table's noise."""
-    import cv2
-    from fsg.train.augment import erase_glass
-
-    rng = np.random.default_rng(3)
-    noise = cv2.GaussianBlur(rng.normal(0.0, 0.004, (160, 160)).astype(np.float32), (0, 0), 1.0)  # ~1 mm speckle
-    table = (1.0 + noise).astype(np.float32)
-    depth = table.copy()
-    mask = np.zeros((160, 160), bool)
-    mask[50:100, 60:110] = True
-    depth[mask] = 0.92  # a glass 80 mm tall
-
-    def rough(d, sel):  # robust std of the fine texture, mm
-        r = (d - cv2.GaussianBlur(d, (0, 0), 2.0))[sel]
-        return 1000 * 1.4826 * float(np.median(np.abs(r - np.median(r))))
-
-    core = np.zeros_like(mask)
-    core[60:90, 70:100] = True
-    far = np.ones_like(mask)
-    far[40:110, 50:120] = False
-    plain = erase_glass(depth, mask)
-    textured = erase_glass(depth, mask, rng=np.random.default_rng(0))
-    assert rough(plain, core) < 0.3 * rough(depth, far)  # the shortcut: smooth where the glass was
-    assert 0.7 < rough(textured, core) / rough(depth, far) < 1.4
-    assert abs(float(np.mean(textured[core])) - 1.0) < 0.001  # the table's level, not the glass's
-    assert np.abs(textured[far] - depth[far]).max() < 1e-6  # only the erased pixels change (bar an ulp)
-    assert np.array_equal(textured, erase_glass(depth, mask, rng=np.random.default_rng(0)))  # seeded

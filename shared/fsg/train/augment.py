@@ -19,11 +19,7 @@ planar ramp of up to `plane_tilt_rad` about the view centre (a table-plane calib
 stands for clear glass that a depth camera does not see at all (an active-stereo camera's dots pass
 through it to the table; other cameras return nothing there): the depth over the transparent
 objects' pixels, grown by `GLASS_ERASE_GROW_PX`, is replaced by the surface inpainted from around it
-(the table behind), so the network must find such glass from the colour image alone. With
-`TrainConfig.glass_erase_texture` the fill also gets the depth's own fine texture from elsewhere in
-the image (`depth_texture`): a plain inpainting left the erased glass about half as rough as the table
-around it (robust high-pass std 0.12 against 0.27 mm, median of 228 training views of data/train6;
-0.28 mm with the texture).
+(the table behind), so the network must find such glass from the colour image alone.
 
 `drop_rgb` (after the photometric step; `TrainConfig.rgb_drop_p`) is the other modality's dropout:
 the colour image becomes one flat colour, its own mean, so the network also learns to find objects
@@ -143,47 +139,18 @@ def augment(rng: np.random.Generator, rgb, depth, rects, extra_maps=(), cfg: Aug
     return rgb, depth, rects, extra_maps
 
 
-def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_ERASE_GROW_PX,
-                rng: np.random.Generator | None = None) -> np.ndarray:
+def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_ERASE_GROW_PX) -> np.ndarray:
     """depth (H, W metres, all valid) with the pixels of `glass_mask` (H, W bool) grown by
     `grow_px` replaced by the surface inpainted from around them (fsg.preprocess.inpaint_depth,
-    the service's own filling): glass the depth camera does not see. Returns a new float32 array.
-
-    rng: also give the erased pixels the depth's own fine texture (`depth_texture`), so that erased
-    glass is no smooth patch in a noisy table, a mark a network could learn to look for while a
-    real camera returns the table's own noise through clear glass."""
+    the service's own filling): glass the depth camera does not see. Returns a new float32 array."""
     m = np.asarray(glass_mask, np.uint8)
     if grow_px > 0:
         m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow_px + 1, 2 * grow_px + 1)))
     out = np.array(depth, np.float32)
     if not m.any() or m.all():
         return out
-    sel = m > 0
-    orig = out.copy()
-    out[sel] = 0.0
-    out = inpaint_depth(out)  # (its scaling may move the other pixels by an ulp)
-    if rng is not None:
-        out[sel] += depth_texture(orig, ~sel, rng)[sel]
-    return out
-
-
-#: scale (px) below which depth variation counts as texture (sensor noise), not surface
-TEXTURE_SIGMA_PX = 2.0
-
-
-def depth_texture(depth: np.ndarray, valid: np.ndarray, rng: np.random.Generator,
-                  sigma_px: float = TEXTURE_SIGMA_PX) -> np.ndarray:
-    """The fine texture of depth (H, W metres): its residual from a Gaussian blur of `sigma_px`, clipped
-    to 3 robust standard deviations of the `valid` pixels' residual (so object edges do not carry over),
-    moved by a random whole-image shift (wrapping) so each pixel gets another place's noise. (H, W)
-    float32 metres, mean about 0."""
-    res = depth - cv2.GaussianBlur(depth, (0, 0), sigma_px)
-    r = res[valid]
-    s = 1.4826 * float(np.median(np.abs(r - np.median(r)))) if r.size else 0.0
-    res = np.clip(res, -3.0 * s, 3.0 * s)
-    h, w = depth.shape
-    return np.roll(res, (int(rng.integers(h // 4, h - h // 4 + 1)), int(rng.integers(w // 4, w - w // 4 + 1))),
-                   axis=(0, 1)).astype(np.float32)
+    out[m > 0] = 0.0
+    return inpaint_depth(out)
 
 
 def drop_rgb(rgb: np.ndarray) -> np.ndarray:

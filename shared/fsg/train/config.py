@@ -52,7 +52,6 @@ colour image is dropped (fsg.train.augment.drop_rgb)."""
     height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
     glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
-    glass_erase_texture: bool = False  # the erased glass gets the depth's own fine texture (sensor noise)
     rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
 
 

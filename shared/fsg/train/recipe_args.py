@@ -40,9 +40,6 @@ def add_recipe_args(p) -> None:
     p.add_argument("--glass-erase", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's transparent objects are erased from "
                         "its depth (inpainted from the table around them): clear glass the camera does not see")
-    p.add_argument("--glass-erase-texture", action="store_true",
-                   help="give the erased glass the depth's own fine texture (noise) from elsewhere in the image, "
-                        "not a smooth inpainting")
     p.add_argument("--rgb-drop", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's colour image is made one flat colour "
                         "(modality dropout: the network also learns to find objects from the depth alone)")
@@ -65,5 +62,5 @@ def config_from_args(args) -> TrainConfig:
                        max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                        height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
                        height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
-                       glass_erase_texture=args.glass_erase_texture, rgb_drop_p=args.rgb_drop, doconv=False if args.no_doconv else None,
+                       rgb_drop_p=args.rgb_drop, doconv=False if args.no_doconv else None,
                        photometric=not args.no_photometric)

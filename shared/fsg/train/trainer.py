@@ -90,7 +90,7 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     extra = [s.height_map_m] if s.height_map_m is not None else []
     if rng is not None and cfg.augment:
         if cfg.glass_erase_p > 0 and s.glass_mask is not None and rng.random() < cfg.glass_erase_p:
-            depth = erase_glass(depth, s.glass_mask, rng=rng if cfg.glass_erase_texture else None)
+            depth = erase_glass(depth, s.glass_mask)
         rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra,
                                            AugmentConfig(photometric=cfg.photometric))
         if cfg.rgb_drop_p > 0 and rgb is not None and "r" in spec["channels"] and rng.random() < cfg.rgb_drop_p:
