@@ -55,3 +55,23 @@ def test_glass_mask_is_the_transparent_objects_pixels_in_the_view():
     assert m.glass_mask[150, 150] and not m.glass_mask[0, 0]
     assert m.glass_mask.sum() == pytest.approx(40 * 40 * (1 / 0.0014 / 609.0) ** 2, rel=0.1)
     assert scene_to_sample(_glass_scene(["specular"])).glass_mask is None
+
+
+def test_erase_glass_samples_erases_only_where_there_is_glass():
+    """fsg eval --erase-glass's probe: the glass's depth becomes the table's, other samples stay."""
+    from fsg.train.evaluate import erase_glass_samples
+
+    glass = _glass_scene(["transparent"])
+    glass["depth"][220:260, 300:340] = 0.95  # the glass seen 50 mm above the table
+    g, plain = scene_to_sample(glass), scene_to_sample(_glass_scene(["specular"]))
+    assert abs(g.depth[150, 150] - 0.95) < 0.01
+    eg, ep = erase_glass_samples([g, plain])
+    assert abs(eg.depth[150, 150] - 1.0) < 0.002 and np.allclose(eg.depth[~g.glass_mask][:100], 1.0, atol=1e-5)
+    assert ep is plain and eg.rgb is g.rgb and eg.rects == g.rects  # only the depth changes
+
+
+def test_fsg_eval_refuses_to_write_probe_figures_into_cards(capsys):
+    from fsg.cli import main
+
+    assert main(["eval", "--suite", "ood", "--erase-glass", "--write-cards", "--model", "models/fsg.onnx"]) == 2
+    assert "--erase-glass is a probe" in capsys.readouterr().err

@@ -63,8 +63,12 @@ def _export(args) -> int:
 
 def _eval(args) -> int:
     from .datasets import load_samples_cached
-    from .evaluate import evaluate_model, format_table, load_card
+    from .evaluate import erase_glass_samples, evaluate_model, format_table, load_card
 
+    if args.erase_glass and args.write_cards:
+        print("error: --erase-glass is a probe: its figures are not written into the cards (drop --write-cards)",
+              file=sys.stderr)
+        return 2
     if args.suite:
         from .ood import OOD_SUITES, evaluate_suites, format_suites, write_json
 
@@ -75,7 +79,7 @@ def _eval(args) -> int:
                   file=sys.stderr)
             return 2
         res = evaluate_suites(args.model, names, args.suite_dir, args.scenes, threads=args.threads,
-                              workers=args.workers)
+                              workers=args.workers, erase_glass=args.erase_glass)
         print(format_suites(res))
         if args.json:
             write_json(res, args.json)
@@ -98,8 +102,12 @@ def _eval(args) -> int:
     card = load_card(args.model, args.card)
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache,
                                   resolution_m=card_resolution(card.get("input")))
+    if args.erase_glass:
+        samples = erase_glass_samples(samples)
     metrics = evaluate_model(args.model, samples, card, threads=args.threads, provider=args.provider,
                              precision=args.precision)
+    if args.erase_glass:
+        metrics["glass_erased"] = True
     print(format_table(card.get("name", Path(args.model).stem), metrics))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -144,6 +152,9 @@ def register(subparsers) -> None:
     p.add_argument("--scenes", type=int, default=100, help="scenes per suite")
     p.add_argument("--workers", type=int, default=1, help="generator processes for missing suites")
     p.add_argument("--write-cards", action="store_true", help="--suite: store the figures in each model's card")
+    p.add_argument("--erase-glass", action="store_true",
+                   help="a probe: score with the glass erased from the depth (inpainted from the table, as "
+                        "fsg train --glass-erase does): how much the network finds glass by its colour alone")
     p.add_argument("--json", default=None, help="write the metrics here")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     add_runtime_args(p, "cpu", "fp32")  # default: the reference the cards' metrics were measured on

@@ -152,6 +152,18 @@ def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dic
     return out
 
 
+def erase_glass_samples(samples: list[GraspSample]) -> list[GraspSample]:
+    """`samples` with the glass erased from the depth where they hold glass (fsg.train.augment.erase_glass,
+    the training's erase), others as they are: a probe of how much a network finds glass by its colour
+    alone, `fsg eval --erase-glass`."""
+    from dataclasses import replace
+
+    from .augment import erase_glass
+
+    return [replace(s, depth=erase_glass(s.depth, s.glass_mask))
+            if s.glass_mask is not None and s.glass_mask.any() else s for s in samples]
+
+
 def format_table(name: str, m: dict) -> str:
     def fmt(v, pct=False):
         if v is None or (isinstance(v, float) and not math.isfinite(v)):

@@ -54,13 +54,14 @@ def ensure_suite(name: str, suite_dir: str | Path = DEFAULT_SUITE_DIR, scenes: i
 
 def evaluate_suites(model_paths: list[str | Path], suites: list[str] | None = None,
                     suite_dir: str | Path = DEFAULT_SUITE_DIR, scenes: int = 100, threads: int = 2,
-                    workers: int = 1, progress: bool = True) -> dict:
+                    workers: int = 1, progress: bool = True, erase_glass: bool = False) -> dict:
     """{model name: {suite: metrics (fsg.train.evaluate.evaluate_model)}} for every model and suite.
-    Samples are pre-processed once per suite and ground resolution (cards may differ)."""
+    Samples are pre-processed once per suite and ground resolution (cards may differ). erase_glass:
+    score with the glass erased from the depth (`evaluate.erase_glass_samples`; metrics flagged)."""
     from fsg.view import card_resolution
 
     from .datasets import load_samples
-    from .evaluate import evaluate_model, load_card
+    from .evaluate import erase_glass_samples, evaluate_model, load_card
 
     suites = list(suites or OOD_SUITES)
     cards = {str(p): load_card(p) for p in model_paths}
@@ -73,9 +74,11 @@ def evaluate_suites(model_paths: list[str | Path], suites: list[str] | None = No
             res = card_resolution(card.get("input"))
             if res not in by_res:
                 by_res[res] = load_samples(path, progress=progress, resolution_m=res)
+                if erase_glass:
+                    by_res[res] = erase_glass_samples(by_res[res])
             name = card.get("name", Path(p).stem)
-            out.setdefault(name, {})[suite] = evaluate_model(p, by_res[res], card, threads=threads,
-                                                             progress=progress)
+            m = evaluate_model(p, by_res[res], card, threads=threads, progress=progress)
+            out.setdefault(name, {})[suite] = {**m, "glass_erased": True} if erase_glass else m
     return out
 
 
