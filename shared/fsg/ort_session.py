@@ -93,18 +93,21 @@ def check_choice(provider: str, precision: str) -> None:
 
 
 def resolve(provider: str = "auto", precision: str = "auto", bf16_parity: bool | None = None,
-            flags: frozenset[str] | None = None, available: bool | None = None) -> tuple[str, str]:
-    """The (provider, precision) that `make_session` tries first, by the rules of the module docstring."""
+            flags: frozenset[str] | None = None, available: bool | None = None,
+            device: str = "CPU") -> tuple[str, str]:
+    """The (provider, precision) that `make_session` tries first, by the rules of the module docstring
+    (bf16 asked for on OpenVINO's CPU device without native bf16: fp32, what the plugin computes there)."""
     check_choice(provider, precision)
     hw = cpu_has_bf16(flags)
     if provider == "cpu":
         return "cpu", "fp32"
+    bf16_ok = hw or device.split(".")[0] != "CPU"
     if provider == "openvino":
         if precision == "auto":
             return "openvino", "bf16" if hw and bf16_parity is not False else "fp32"
-        return "openvino", precision
+        return "openvino", "fp32" if precision == "bf16" and not bf16_ok else precision
     if precision == "bf16":  # asked for: OpenVINO, or the CPU provider with a warning
-        return "openvino", "bf16"
+        return "openvino", "bf16" if bf16_ok else "fp32"
     available = openvino_available() if available is None else available
     if available and precision == "auto" and hw and bf16_parity is not False:
         return "openvino", "bf16"
@@ -162,12 +165,10 @@ def make_session(path: str | Path, provider: str = "auto", precision: str = "aut
     back to the CPU provider, fp32, with one warning."""
     import onnxruntime as ort
 
-    prov, prec = resolve(provider, precision, bf16_parity)
-    if prov == "openvino" and prec == "bf16" and device.split(".")[0] == "CPU" and not cpu_has_bf16():
-        # OpenVINO's CPU plugin ignores the bf16 hint there and computes fp32: say so, and report fp32
+    prov, prec = resolve(provider, precision, bf16_parity, device=device)
+    if precision == "bf16" and prec == "fp32":  # asked for, but OpenVINO's CPU plugin would compute fp32
         log.warning("%s: this CPU has no native bf16 (AMX or AVX-512 bf16): OpenVINO runs it in fp32",
                     Path(path).name)
-        prec = "fp32"
     so = _options(threads)
     if prov == "openvino":
         reason = _openvino_unavailable(device)

@@ -54,9 +54,15 @@ def test_cpu_flags_from_cpuinfo(tmp_path):
     ("openvino", "auto", False, AMX, True, ("openvino", "fp32")),
     ("openvino", "auto", None, PLAIN, True, ("openvino", "fp32")),
     ("openvino", "fp32", None, AMX, True, ("openvino", "fp32")),
+    ("openvino", "bf16", None, PLAIN, True, ("openvino", "fp32")),  # the CPU plugin computes fp32 there
+    ("auto", "bf16", None, PLAIN, True, ("openvino", "fp32")),
 ])
 def test_resolve_rules(provider, precision, parity_ok, flags, available, want):
     assert resolve(provider, precision, parity_ok, flags, available) == want
+
+
+def test_resolve_keeps_bf16_asked_for_on_another_openvino_device():
+    assert resolve("openvino", "bf16", None, PLAIN, True, device="GPU.0") == ("openvino", "bf16")
 
 
 @pytest.mark.parametrize("provider, precision, names", [
