@@ -77,8 +77,10 @@ def evaluate_suites(model_paths: list[str | Path], suites: list[str] | None = No
                 if erase_glass:
                     by_res[res] = erase_glass_samples(by_res[res])
             name = card.get("name", Path(p).stem)
-            m = evaluate_model(p, by_res[res], card, threads=threads, progress=progress)
-            out.setdefault(name, {})[suite] = {**m, "glass_erased": True} if erase_glass else m
+            m = out.setdefault(name, {})[suite] = evaluate_model(p, by_res[res], card, threads=threads,
+                                                                 progress=progress)
+            if erase_glass:
+                m["glass_erased"] = True  # as fsg eval --data --erase-glass marks its figures
     return out
 
 
