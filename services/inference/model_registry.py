@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from fsg.digest import sha256_file
 from fsg.ort_session import card_bf16_parity, make_session
+from fsg.preprocess import RGB_NORMALISATIONS
 
 log = logging.getLogger(__name__)
 REQUIRED_OUTPUTS = ("quality", "cos2", "sin2", "width")
@@ -127,6 +128,10 @@ class ModelRegistry:
         if not onnx_path.exists() or not card_path.exists():
             raise ModelLoadError(f"model {name!r}: need {onnx_path} and {card_path}")
         card = ModelCard.load(card_path, name)
+        rgb_norm = (card.input.get("normalisation") or {}).get("rgb", RGB_NORMALISATIONS[0])
+        if card.needs_rgb and rgb_norm not in RGB_NORMALISATIONS:
+            raise ModelLoadError(f"model {name!r}: card input.normalisation.rgb {rgb_norm!r} is not one of "
+                                 f"{list(RGB_NORMALISATIONS)}")
         digest = sha256_file(onnx_path)
         if card.sha256 and card.sha256 != digest:
             if self.verify_sha256:

@@ -36,6 +36,13 @@ DEFAULT_INPUT_SPEC = {
 }
 
 
+#: card "normalisation"."rgb" values (`normalise_input`)
+RGB_NORMALISATIONS = ("scale_1_255_subtract_mean", "standardise")
+#: floor of the colour spread `standardise` divides by (0..1 units: 2 levels of 255), so a flat
+#: crop's noise is not blown up
+RGB_STD_FLOOR = 2.0 / 255.0
+
+
 class PreprocessError(ValueError):
     """Input that cannot be pre-processed (e.g. all depth invalid); `field` names the culprit."""
 
@@ -214,20 +221,35 @@ def inpaint_depth(depth: np.ndarray, radius: int = 1) -> np.ndarray:
 def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None = None) -> np.ndarray:
     """Network input (C, S, S) float32 from an RGB crop (S, S, 3) uint8 and a filled depth crop (m).
 
-    GG-CNN normalisation: depth - mean(depth), clipped to [-clip, clip]; rgb / 255 - mean (one
-    global mean over the crop). Channel order from spec["channels"] (e.g. [depth, r, g, b]).
+    GG-CNN normalisation: depth - mean(depth), clipped to [-clip, clip]. RGB as the card's
+    normalisation.rgb says (`RGB_NORMALISATIONS`): "scale_1_255_subtract_mean" (GG-CNN): rgb / 255
+    minus one global mean over the crop; "standardise": rgb / 255 minus each channel's own mean over
+    the crop, divided by one spread over the three channels (their RMS about those means, at least
+    `RGB_STD_FLOOR`), so a faint colour step counts alike under any exposure, contrast, table
+    colour or white balance. Channel order from spec["channels"] (e.g. [depth, r, g, b]).
     """
     spec = spec or DEFAULT_INPUT_SPEC
     channels = spec.get("channels", DEFAULT_INPUT_SPEC["channels"])
     norm = spec.get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
     clip = float(norm.get("depth_clip", 1.0))
+    rgb_norm = norm.get("rgb", "scale_1_255_subtract_mean")
     d = np.asarray(depth, dtype=np.float32)
     depth_mean = np.float32(d.mean())
     if any(c in ("r", "g", "b") for c in channels):
         if rgb is None:
             raise PreprocessError("this model needs an RGB image", "rgb")
+        if rgb_norm not in RGB_NORMALISATIONS:
+            raise KeyError(f"normalisation.rgb {rgb_norm!r}")
         c = np.asarray(rgb)
-        mean = np.float32(float(c.mean(dtype=np.float64)) / 255.0)
+        if rgb_norm == "standardise":
+            ch = c.reshape(-1, 3).astype(np.float64)
+            means = ch.mean(axis=0) / 255.0
+            spread = max(float(np.sqrt(((ch / 255.0 - means) ** 2).mean())), RGB_STD_FLOOR)
+            means, scale = means.astype(np.float32), np.float32(1.0 / (255.0 * spread))
+        else:
+            mean = np.float32(float(c.mean(dtype=np.float64)) / 255.0)
+            means, scale = np.full(3, mean, np.float32), np.float32(1.0 / 255.0)
+        offsets = means * np.float32(255.0) * scale  # plane = value * scale - offset
     unknown = [name for name in channels if name not in ("depth", "r", "g", "b")]
     if unknown:
         raise KeyError(unknown[0])
@@ -239,9 +261,10 @@ def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None
             np.subtract(d, depth_mean, out=plane)
             np.clip(plane, -clip, clip, out=plane)
         else:
-            plane[...] = c[..., "rgb".index(name)]  # uint8 -> float32, exact
-            plane *= np.float32(1.0 / 255.0)
-            plane -= mean
+            k = "rgb".index(name)
+            plane[...] = c[..., k]  # uint8 -> float32, exact
+            plane *= scale
+            plane -= offsets[k] if rgb_norm == "standardise" else means[k]
     return out
 
 

@@ -86,6 +86,28 @@ def test_normalise_channels():
         normalise_input(None, depth)
 
 
+def test_normalise_input_standardise_is_invariant_to_exposure_and_white_balance():
+    """"standardise": each colour channel minus its crop mean, over one spread of the three, so a
+    common gain and per-channel offsets (exposure, white balance, table colour) change nothing,
+    while the channels keep their relative contrast; GG-CNN's global mean does not have that."""
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 100, (300, 300, 3)).astype(np.uint8)
+    rgb[..., 2] //= 4  # blue has a quarter of the others' contrast
+    brighter = (rgb.astype(np.int32) * 2 + np.array([40, 10, 25])).astype(np.uint8)  # exact, no clipping
+    depth = np.full((300, 300), 1.0, np.float32)
+    spec = {"channels": ["depth", "r", "g", "b"], "normalisation": {"rgb": "standardise"}}
+    a, b = normalise_input(rgb, depth, spec), normalise_input(brighter, depth, spec)
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert np.abs(a[1:].mean(axis=(1, 2))).max() < 1e-5 and abs(float(np.sqrt((a[1:] ** 2).mean())) - 1) < 1e-4
+    assert a[3].std() < 0.5 * a[1].std()  # one spread for all three: relative contrast kept
+    g1, g2 = normalise_input(rgb, depth), normalise_input(brighter, depth)
+    assert np.abs(g1 - g2).max() > 0.1  # the GG-CNN normalisation follows the exposure
+    flat = normalise_input(np.full((300, 300, 3), 128, np.uint8), depth, spec)
+    assert np.isfinite(flat).all() and np.abs(flat[1:]).max() == 0  # a flat crop: zeros, no division by 0
+    with pytest.raises(KeyError, match="normalisation.rgb"):
+        normalise_input(rgb, depth, {"channels": ["depth", "r", "g", "b"], "normalisation": {"rgb": "zscore"}})
+
+
 def test_preprocess_frame_pipeline():
     rgb = np.zeros((480, 640, 3), np.uint8)
     depth = np.full((480, 640), 1.0, np.float32)

@@ -94,3 +94,19 @@ def test_fsg_serve_refuses_a_bf16_cpu_session_naming_the_setting():
     r = subprocess.run([sys.executable, "-m", "fsg.cli", "serve", "--provider", "cpu", "--precision", "bf16"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode != 0 and "FSG_PRECISION: bf16 needs provider openvino or auto" in r.stderr, r.stderr
+
+
+def test_a_card_with_an_unknown_colour_normalisation_is_refused_at_load(models_dir, tmp_path):
+    """A model whose card asks for a colour normalisation the core does not have is not loaded (its
+    error names the card field), rather than failing on every request; a standardised card loads."""
+    from fsg_inference.model_registry import ModelLoadError, ModelRegistry
+
+    for name, rgb in (("ggcnn2-rgbd", "zscore"), ("fsg", "standardise")):
+        shutil.copy(models_dir / f"{name}.onnx", tmp_path / f"{name}.onnx")
+        card = json.loads((models_dir / f"{name}.json").read_text())
+        card["input"]["normalisation"]["rgb"] = rgb
+        (tmp_path / f"{name}.json").write_text(json.dumps(card))
+    reg = ModelRegistry(tmp_path, intra_op_threads=1, warmup_runs=1, provider="cpu", precision="fp32")
+    with pytest.raises(ModelLoadError, match=r"input\.normalisation\.rgb 'zscore'"):
+        reg.load_one("ggcnn2-rgbd")
+    assert reg.load_one("fsg").card.input["normalisation"]["rgb"] == "standardise"

@@ -55,16 +55,17 @@ def test_release_fsg_resume_card_records_sigma_output_and_stop(tmp_path):
             "--models", str(tmp_path / "models"), "--runs", str(tmp_path / "runs"), "--train-crop", "48",
             "--threads", "1", "--height-weight", "10", "--no-doconv", "--lr", "1e-3",
             "--glass-erase", "0.5", "--autocast", "fp32"]  # the shipped recipe's options, as fsg train's
-    assert main([*args, "--epochs", "1"]) == 0
+    assert main([*args, "--epochs", "1", "--rgb-norm", "standardise"]) == 0
     card = json.loads((tmp_path / "models" / "fsg.json").read_text())
     hp = card["training"]["hyperparameters"]
+    assert hp["rgb_norm"] == "standardise" and card["input"]["normalisation"]["rgb"] == "standardise"
     assert (hp["doconv"], hp["lr"], hp["glass_erase_p"], hp["bf16"]) == (False, 1e-3, 0.5, False)
     assert card["training"]["autocast"] == "fp32" and card["architecture"]["doconv_in_training"] is False
     assert card["output"]["maps"][-1] == "height_logvar" and card["output"]["height_sigma"] == "logvar_normalised"
     assert card["parity_max_abs"]["real"]["height_logvar"] < 1e-4
     assert card["training"]["stop_reason"] == "epoch_limit" and card["training"]["epochs"] == 1
     assert card["training"]["hyperparameters"]["height_loss_weight"] == 10.0
-    assert main([*args[:-2], "--epochs", "2", "--resume"]) == 0  # autocast auto: the run's own fp32
+    assert main([*args[:-2], "--epochs", "2", "--resume", "--rgb-norm", "standardise"]) == 0  # autocast auto: fp32
     card = json.loads((tmp_path / "models" / "fsg.json").read_text())
     t = card["training"]
     assert t["epochs"] == 2 and t["stop_reason"] == "epoch_limit" and t["command"].count(" && ") == 1  # both sessions

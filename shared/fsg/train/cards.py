@@ -11,7 +11,7 @@ from fsg.postprocess import HEIGHT_SIGMA_ENCODING
 CARD_VERSION = "1"
 
 
-def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None) -> dict:
+def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None, rgb_norm: str = "mean") -> dict:
     from fsg.model import architecture_summary
     from fsg.postprocess import DEFAULT_POSTPROCESS
 
@@ -23,7 +23,7 @@ def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None) -> 
         "version": version,
         "card_version": CARD_VERSION,
         "architecture": architecture_summary(name, doconv),
-        "input": input_spec(name),
+        "input": input_spec(name, rgb_norm),
         "output": {
             "maps": list(spec.heads),
             "shape": [1, 300, 300],

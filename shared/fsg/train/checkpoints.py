@@ -54,12 +54,17 @@ def set_rng_states(st: dict, rng: np.random.Generator) -> None:
     rng.bit_generator.state = st["trainer"]
 
 
+def recorded_config(path: Path) -> dict:
+    """The TrainConfig fields recorded in the checkpoint at `path` ({} where there is none)."""
+    if not Path(path).exists():
+        return {}
+    ck = torch.load(str(path), map_location="cpu", weights_only=False)
+    return dict(ck.get("config") or {})
+
+
 def recorded_bf16(path: Path) -> bool | None:
     """The bf16 autocast choice recorded in the checkpoint at `path` (None where there is none)."""
-    if not Path(path).exists():
-        return None
-    ck = torch.load(str(path), map_location="cpu", weights_only=False)
-    return ck.get("config", {}).get("bf16")
+    return recorded_config(path).get("bf16")
 
 
 def load_resume_state(path: Path, cfg: TrainConfig, fingerprint: str) -> dict:

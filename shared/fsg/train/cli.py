@@ -48,10 +48,11 @@ def _export(args) -> int:
     if args.data:
         from fsg.preprocess import normalise_input
 
+        from .checkpoints import recorded_config
         from .datasets import load_samples_cached
         from .trainer import input_spec
 
-        spec = input_spec(model.spec.name)
+        spec = input_spec(model.spec.name, recorded_config(args.checkpoint).get("rgb_norm", "mean"))
         samples = load_samples_cached(args.data, "auto", 4, None)
         real = np.stack([normalise_input(s.rgb if "r" in spec["channels"] else None, s.depth, spec)
                          for s in samples])

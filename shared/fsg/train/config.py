@@ -21,6 +21,10 @@ def epoch_lr(cfg, epoch: int) -> float:
     return lo + 0.5 * (cfg.lr - lo) * (1.0 + math.cos(math.pi * t))
 
 
+#: TrainConfig.rgb_norm -> the card's normalisation.rgb (fsg.preprocess.RGB_NORMALISATIONS)
+RGB_NORMS = {"mean": "scale_1_255_subtract_mean", "standardise": "standardise"}
+
+
 @dataclass
 class TrainConfig:
     """A training run's settings: model name, epochs, batch size (samples), learning rate and its
@@ -28,7 +32,7 @@ class TrainConfig:
     window (px of the 300 x 300 input), CPU threads, bf16 autocast, augmentation, a time cap
     (minutes, per invocation), the label scales (px, m), the height losses' weights and the share of
 samples whose glass is erased from the depth (fsg.train.augment.erase_glass) and the share whose
-colour image is dropped (fsg.train.augment.drop_rgb)."""
+colour image is dropped (fsg.train.augment.drop_rgb), and the colour input's normalisation."""
 
     model: str = "fsg"
     epochs: int = 30
@@ -53,6 +57,7 @@ colour image is dropped (fsg.train.augment.drop_rgb)."""
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
     glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
     rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
+    rgb_norm: str = "mean"  # the colour input's normalisation (RGB_NORMS): GG-CNN's global mean, or "standardise"
 
 
 def resolve_bf16(choice: bool | None, recorded: bool | None = None, flags: frozenset[str] | None = None) -> bool:

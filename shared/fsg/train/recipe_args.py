@@ -43,6 +43,9 @@ def add_recipe_args(p) -> None:
     p.add_argument("--rgb-drop", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's colour image is made one flat colour "
                         "(modality dropout: the network also learns to find objects from the depth alone)")
+    p.add_argument("--rgb-norm", choices=("mean", "standardise"), default="mean",
+                   help="the colour input: minus one global mean (GG-CNN), or standardised per crop (each "
+                        "channel minus its mean, over one spread), recorded in the model card")
 
 
 def bf16_choice(args) -> bool | None:
@@ -62,5 +65,5 @@ def config_from_args(args) -> TrainConfig:
                        max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                        height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
                        height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
-                       rgb_drop_p=args.rgb_drop, doconv=False if args.no_doconv else None,
+                       rgb_drop_p=args.rgb_drop, rgb_norm=args.rgb_norm, doconv=False if args.no_doconv else None,
                        photometric=not args.no_photometric)

@@ -91,12 +91,13 @@ def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", trai
     model = load_checkpoint(run / "best.pt")
     onnx_path = Path(models_dir) / f"{name}.onnx"
     export_onnx(model, onnx_path)
-    spec = input_spec(name)
+    rgb_norm = summary["config"].get("rgb_norm", "mean")
+    spec = input_spec(name, rgb_norm)
     rnd = np.random.default_rng(0).standard_normal((2, model.spec.in_channels, 300, 300)).astype(np.float32)
     real = np.stack([normalise_input(s.rgb if "r" in spec["channels"] else None, s.depth, spec)
                      for s in test_samples[:4]])
     par_r, par_x = check_parity(model, onnx_path, rnd), check_parity(model, onnx_path, real)
-    card = base_card(name, doconv=model.spec.doconv)  # the run's choice (--no-doconv)
+    card = base_card(name, doconv=model.spec.doconv, rgb_norm=rgb_norm)  # the run's choices
     card["training"] = {
         "data": data_info(train_dir, test_dir, n_train_scenes, len(test_samples)),
         "hyperparameters": {k: v for k, v in summary["config"].items() if k != "model"},

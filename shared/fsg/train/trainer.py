@@ -51,25 +51,31 @@ from .checkpoints import (
     set_rng_states,
     write_atomic,
 )
-from .config import TrainConfig, epoch_lr, resolve_bf16
+from .config import RGB_NORMS, TrainConfig, epoch_lr, resolve_bf16
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
 
 log = logging.getLogger(__name__)
 
 
-def input_spec(model_name: str) -> dict:
-    """The model card "input" section for a model: channels and GG-CNN normalisation."""
+def input_spec(model_name: str, rgb_norm: str = "mean") -> dict:
+    """The model card "input" section for a model: channels and normalisation. rgb_norm
+    (TrainConfig.rgb_norm): "mean" (GG-CNN's, one global mean) or "standardise" (per crop and
+    channel, fsg.preprocess.normalise_input)."""
     from fsg.view import DEFAULT_GROUND_RESOLUTION_M
 
+    if rgb_norm not in RGB_NORMS:
+        raise ValueError(f"rgb_norm must be one of {sorted(RGB_NORMS)}, got {rgb_norm!r}")
     spec = SPECS[model_name]
+    rgb_note = ("rgb/255 minus one global mean over the crop" if rgb_norm == "mean" else
+                "rgb/255 minus each channel's mean over the crop, divided by one spread over the three "
+                "channels (floored at 2/255)")
     return {"size": 300, "channels": list(spec.channels), "ground_resolution_m": DEFAULT_GROUND_RESOLUTION_M,
             "view": "metric view (fsg.view): the table rectified to the camera's table normal, "
                     "ground_resolution_m metres per pixel on the table",
-            "normalisation": {"depth": "subtract_mean_clip", "depth_clip": 1.0,
-                              "rgb": "scale_1_255_subtract_mean",
+            "normalisation": {"depth": "subtract_mean_clip", "depth_clip": 1.0, "rgb": RGB_NORMS[rgb_norm],
                               "note": "depth metres (filtered + inpainted) minus its mean over the crop, "
-                                      "clipped to [-1, 1]; rgb/255 minus one global mean over the crop"}}
+                                      f"clipped to [-1, 1]; {rgb_note}"}}
 
 
 #: Heads learnt without a label map of their own.
@@ -243,7 +249,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
     model = build_model(cfg.model, cfg.doconv)
-    spec = input_spec(cfg.model)
+    spec = input_spec(cfg.model, cfg.rgb_norm)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     tr_idx, va_idx = split_indices(len(samples), cfg.val_fraction, cfg.seed)
     run = _Run(cfg, out, model, opt, np.random.default_rng(cfg.seed), samples_fingerprint(samples))
