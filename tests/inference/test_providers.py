@@ -96,17 +96,28 @@ def test_fsg_serve_refuses_a_bf16_cpu_session_naming_the_setting():
     assert r.returncode != 0 and "FSG_PRECISION: bf16 needs provider openvino or auto" in r.stderr, r.stderr
 
 
-def test_a_card_with_an_unknown_colour_normalisation_is_refused_at_load(models_dir, tmp_path):
+def test_the_card_s_colour_normalisation_is_what_the_service_applies(make_server, models_dir, tmp_path, scene):
     """A model whose card asks for a colour normalisation the core does not have is not loaded (its
-    error names the card field), rather than failing on every request; a standardised card loads."""
+    error names the card field) rather than failing on every request; a standardised card loads and
+    its answers differ from the same network's under GG-CNN's mean (the card's choice is applied)."""
     from fsg_inference.model_registry import ModelLoadError, ModelRegistry
 
-    for name, rgb in (("ggcnn2-rgbd", "zscore"), ("fsg", "standardise")):
-        shutil.copy(models_dir / f"{name}.onnx", tmp_path / f"{name}.onnx")
-        card = json.loads((models_dir / f"{name}.json").read_text())
+    dirs = {rgb: tmp_path / rgb for rgb in ("zscore", "standardise", "scale_1_255_subtract_mean")}
+    for rgb, d in dirs.items():
+        d.mkdir()
+        shutil.copy(models_dir / "fsg.onnx", d / "fsg.onnx")
+        card = json.loads((models_dir / "fsg.json").read_text())
         card["input"]["normalisation"]["rgb"] = rgb
-        (tmp_path / f"{name}.json").write_text(json.dumps(card))
-    reg = ModelRegistry(tmp_path, intra_op_threads=1, warmup_runs=1, provider="cpu", precision="fp32")
+        (d / "fsg.json").write_text(json.dumps(card))
+    reg = ModelRegistry(dirs["zscore"], intra_op_threads=1, warmup_runs=1, provider="cpu", precision="fp32")
     with pytest.raises(ModelLoadError, match=r"input\.normalisation\.rgb 'zscore'"):
-        reg.load_one("ggcnn2-rgbd")
-    assert reg.load_one("fsg").card.input["normalisation"]["rgb"] == "standardise"
+        reg.load_one("fsg")
+    quality = {}  # the ranked grasps (a random network: pose, angle, width and height read from its maps)
+    for rgb in ("standardise", "scale_1_255_subtract_mean"):
+        srv = make_server(models_dir=dirs[rgb], models=["fsg"])
+        r = httpx.post(srv.url + "/grasp", params={"model": "fsg"}, timeout=30,
+                       files=files_for(scene["rgb_png"], scene["depth_png"], scene["camera"]))
+        assert r.status_code == 200, r.text
+        quality[rgb] = r.json()["grasps"]
+        srv.stop()
+    assert quality["standardise"] != quality["scale_1_255_subtract_mean"]
