@@ -39,15 +39,31 @@ DEFAULT_POSTPROCESS = {"gaussian_sigma_px": 2.0, "min_distance_px": 10, "thresho
 @dataclass
 class GraspMaps:
     """Decoded maps of one crop (S, S): quality 0..1, angle rad, width px, height m (or None),
-    height_sigma_m: the height's standard deviation, m (None when the model has no height_logvar)."""
+    height_sigma_m: the height's standard deviation, m (None when the model has no height_logvar).
+
+    angle None: 0.5 * atan2(sin2, cos2), computed on first read (grasp detection reads cos2 and sin2
+    around each grasp only, so the service never pays for the whole map's atan2)."""
 
     quality: np.ndarray
-    angle: np.ndarray
+    angle: np.ndarray | None
     width_px: np.ndarray
     height_m: np.ndarray | None
     cos2: np.ndarray
     sin2: np.ndarray
     height_sigma_m: np.ndarray | None = None
+
+
+def _angle_map(self: GraspMaps) -> np.ndarray:
+    if self._angle is None:
+        self._angle = 0.5 * np.arctan2(self.sin2, self.cos2)
+    return self._angle
+
+
+def _set_angle_map(self: GraspMaps, value: np.ndarray | None) -> None:
+    self._angle = value
+
+
+GraspMaps.angle = property(_angle_map, _set_angle_map)  # after @dataclass: __init__ assigns through it
 
 
 def _plane(a) -> np.ndarray:
@@ -75,7 +91,7 @@ def decode_outputs(outputs: dict[str, np.ndarray], output_spec: dict | None = No
     sigma = None
     if lv is not None and enc is not None and h is not None:
         sigma = np.exp(0.5 * _plane(lv)) * np.float32(spec["height_scale_m"])
-    return GraspMaps(q, 0.5 * np.arctan2(s, c), w, h, c, s, sigma)
+    return GraspMaps(q, None, w, h, c, s, sigma)
 
 
 @dataclass
