@@ -57,40 +57,34 @@ def _valid(d: np.ndarray) -> np.ndarray:
     return np.isfinite(d) & (d > 0)
 
 
-def _axis_slice(axis: int, start: int | None, stop: int | None) -> tuple[slice, slice]:
-    return (slice(None), slice(start, stop)) if axis == 1 else (slice(start, stop), slice(None))
+#: neighbours one recursive pass weighs (a power of two; the recursive doubling's reach)
+SPAN = 16
 
 
-def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float, axis: int = 1,
-                    reverse: bool = False, span: int = 16) -> np.ndarray:
-    """One recursive pass along `axis` (increasing index, or decreasing when `reverse`).
-
-    Forward: y[i] = alpha * x[i] + (1 - alpha) * y[i-1] where x[i] and x[i-1] are valid and closer
-    than delta, else y[i] = x[i] (backward: the same with i+1). In residuals e = y - x the
-    recurrence is e[i] = a[i] * (e[i-1] + x[i-1] - x[i]) with a[i] = (1 - alpha) * link(i-1, i),
-    evaluated by recursive doubling over `span` (a power of two) neighbours, in place along either
-    axis (no transposes). The dropped tail weighs (1 - alpha) ** span (1.5e-5 for alpha 0.5) times
-    a residual below delta, i.e. sub-micrometre.
-    """
-    n = y.shape[axis]
-    prev, cur = _axis_slice(axis, None, n - 1), _axis_slice(axis, 1, None)
-    diff = y[cur] - y[prev]  # x[i] - x[i-1]
-    link = valid[cur] & valid[prev] & (np.abs(diff) < delta)
-    a = np.zeros_like(y)
-    e = np.zeros_like(y)
-    c = np.float32(1.0 - alpha)
-    if not reverse:
-        a[cur] = link * c
-        e[cur] = -a[cur] * diff
-    else:
-        a[prev] = link * c
-        e[prev] = a[prev] * diff
+def _flat_pass(y: np.ndarray, pair_valid: np.ndarray, alpha: float, delta: float, unit: int, n: int,
+               reverse: bool, span: int, work: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """One pass of `_recursive_pass` on a flat C-order image: neighbours `unit` elements apart (1:
+    along rows, which must be padded on the left by at least span / 2 invalid zeros so no weight
+    crosses from one row into the next; the row length: along columns), n of them along the axis.
+    pair_valid[k]: pixels k and k + unit both valid. work: three float32 arrays of y's size
+    (e, a, t) to compute in; e is returned. Every slice is one contiguous run, so each numpy
+    operation is a single loop over the image (row by row, a horizontal pass costs 2.5 x)."""
+    N = y.size
+    lo, hi = slice(None, N - unit), slice(unit, None)
+    src, dst, edge = (hi, lo, slice(N - unit, None)) if reverse else (lo, hi, slice(None, unit))
+    e, a, t = work
+    d = np.subtract(y[src], y[dst], out=e[dst])  # x[j] - x[i], j the neighbour that i follows
+    link = np.abs(d) < delta
+    link &= pair_valid
+    np.multiply(link, np.float32(1.0 - alpha), out=a[dst])
+    d *= a[dst]  # e[i] = a[i] (x[j] - x[i]); -a[i] (x[i] - x[j]) differs only in a zero's sign
+    a[edge] = 0
+    e[edge] = 0
     s, last = 1, min(span, n)
     while s < last:
-        near, far = _axis_slice(axis, s, None), _axis_slice(axis, None, n - s)
-        if reverse:
-            near, far = far, near
-        e[near] += a[near] * e[far]
+        k = s * unit
+        near, far = (slice(None, N - k), slice(k, None)) if reverse else (slice(k, None), slice(None, N - k))
+        e[near] += np.multiply(a[near], e[far], out=t[near])
         if 2 * s < last:  # the last step's weights are never read
             a[near] *= a[far]
         s *= 2
@@ -98,20 +92,56 @@ def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float
     return e
 
 
+def _padded(a: np.ndarray, pad: int, fill) -> np.ndarray:
+    """(H, W) -> (H, pad + W), `fill` in the first `pad` columns."""
+    out = np.empty((a.shape[0], pad + a.shape[1]), a.dtype)
+    out[:, :pad] = fill
+    out[:, pad:] = a
+    return out
+
+
+def _recursive_pass(y: np.ndarray, valid: np.ndarray, alpha: float, delta: float, axis: int = 1,
+                    reverse: bool = False, span: int = SPAN) -> np.ndarray:
+    """One recursive pass along `axis` (increasing index, or decreasing when `reverse`).
+
+    Forward: y[i] = alpha * x[i] + (1 - alpha) * y[i-1] where x[i] and x[i-1] are valid and closer
+    than delta, else y[i] = x[i] (backward: the same with i+1). In residuals e = y - x the
+    recurrence is e[i] = a[i] * (e[i-1] + x[i-1] - x[i]) with a[i] = (1 - alpha) * link(i-1, i),
+    evaluated by recursive doubling over `span` (a power of two) neighbours (`_flat_pass`). The
+    dropped tail weighs (1 - alpha) ** span (1.5e-5 for alpha 0.5) times a residual below delta,
+    i.e. sub-micrometre. (`spatial_filter` runs its four passes on one padded image.)
+    """
+    p = span // 2
+    Y, V = _padded(np.asarray(y, np.float32), p, 0), _padded(valid, p, False)
+    unit = 1 if axis == 1 else Y.shape[1]
+    v = V.ravel()
+    work = tuple(np.empty(Y.size, np.float32) for _ in range(3))
+    e = _flat_pass(Y.ravel(), v[unit:] & v[:-unit], alpha, delta, unit, y.shape[axis], reverse, span, work)
+    return e.reshape(Y.shape)[:, p:].copy()
+
+
 def spatial_filter(depth: np.ndarray, alpha: float = 0.5, delta: float = 0.02, iterations: int = 1) -> np.ndarray:
     """Edge-preserving spatial filter; returns float32 metres with invalid pixels 0.
 
-    Passes in the librealsense order: left -> right, right -> left, top -> bottom, bottom -> top."""
+    Passes in the librealsense order: left -> right, right -> left, top -> bottom, bottom -> top,
+    each `_recursive_pass`, all on one copy of the image padded on the left by span / 2 invalid
+    zeros (`_flat_pass`): the same values, bit for bit, as pass by pass on the image."""
     if not (0 < alpha <= 1) or delta <= 0 or iterations < 0:
         raise ValueError("spatial filter needs 0 < alpha <= 1, delta > 0, iterations >= 0")
     d = np.asarray(depth, dtype=np.float32)
     valid = _valid(d)
-    y = np.where(valid, d, 0).astype(np.float32)
+    h, w = d.shape
+    p = SPAN // 2
+    Y, V = _padded(np.where(valid, d, np.float32(0)), p, 0), _padded(valid, p, False)
+    y, v, row = Y.ravel(), V.ravel(), w + p
+    pairs = {1: v[1:] & v[:-1], row: v[row:] & v[:-row]}
+    spare, a, t = (np.empty_like(y) for _ in range(3))
     for _ in range(iterations):
-        for axis, reverse in ((1, False), (1, True), (0, False), (0, True)):
-            y = _recursive_pass(y, valid, alpha, delta, axis, reverse)
-    y[~valid] = 0
-    return y
+        for unit, n, reverse in ((1, w, False), (1, w, True), (row, h, False), (row, h, True)):
+            y, spare = _flat_pass(y, pairs[unit], alpha, delta, unit, n, reverse, SPAN, (spare, a, t)), y
+    out = y.reshape(h, row)[:, p:].copy()
+    out[~valid] = 0
+    return out
 
 
 @dataclass
