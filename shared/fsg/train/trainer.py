@@ -41,6 +41,7 @@ import torch
 from fsg.model import LOGVAR_MAX, LOGVAR_MIN, SPECS, build_model
 from fsg.preprocess import normalise_input
 
+from .allocator import keep_freed_memory
 from .augment import AugmentConfig, augment, drop_rgb, erase_glass
 from .checkpoints import (
     load_resume_state,
@@ -246,6 +247,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
         if not cfg.bf16:
             log.info("%s: training in fp32 (this CPU has no native bf16, AMX or AVX-512 bf16, where bf16 "
                      "autocast is emulated and many times slower)", cfg.model)
+    keep_freed_memory()  # no page faults on every step's activations (fsg.train.allocator)
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
     model = build_model(cfg.model, cfg.doconv)
