@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from fsg.digest import sha256_file
 from fsg.ort_session import card_bf16_parity, make_session
-from fsg.preprocess import RGB_NORMALISATIONS
+from fsg.preprocess import RGB_NORMALISATIONS, rgb_normalisation
 
 log = logging.getLogger(__name__)
 REQUIRED_OUTPUTS = ("quality", "cos2", "sin2", "width")
@@ -128,10 +128,12 @@ class ModelRegistry:
         if not onnx_path.exists() or not card_path.exists():
             raise ModelLoadError(f"model {name!r}: need {onnx_path} and {card_path}")
         card = ModelCard.load(card_path, name)
-        rgb_norm = (card.input.get("normalisation") or {}).get("rgb", RGB_NORMALISATIONS[0])
-        if card.needs_rgb and rgb_norm not in RGB_NORMALISATIONS:
-            raise ModelLoadError(f"model {name!r}: card input.normalisation.rgb {rgb_norm!r} is not one of "
-                                 f"{list(RGB_NORMALISATIONS)}")
+        try:
+            if card.needs_rgb:
+                rgb_normalisation(card.input)
+        except KeyError as exc:
+            raise ModelLoadError(f"model {name!r}: card input.{exc.args[0]} is not one of "
+                                 f"{list(RGB_NORMALISATIONS)}") from None
         digest = sha256_file(onnx_path)
         if card.sha256 and card.sha256 != digest:
             if self.verify_sha256:

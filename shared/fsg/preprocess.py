@@ -248,6 +248,16 @@ def inpaint_depth(depth: np.ndarray, radius: int = 1) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- normalisation
 
+def rgb_normalisation(spec: dict | None) -> str:
+    """The colour normalisation an input spec (a card's "input") names, one of `RGB_NORMALISATIONS`
+    (GG-CNN's where it names none); KeyError naming normalisation.rgb and the value for any other."""
+    norm = (spec or DEFAULT_INPUT_SPEC).get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
+    name = norm.get("rgb", DEFAULT_INPUT_SPEC["normalisation"]["rgb"])
+    if name not in RGB_NORMALISATIONS:
+        raise KeyError(f"normalisation.rgb {name!r}")
+    return name
+
+
 def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None = None) -> np.ndarray:
     """Network input (C, S, S) float32 from an RGB crop (S, S, 3) uint8 and a filled depth crop (m).
 
@@ -262,24 +272,22 @@ def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None
     channels = spec.get("channels", DEFAULT_INPUT_SPEC["channels"])
     norm = spec.get("normalisation", DEFAULT_INPUT_SPEC["normalisation"])
     clip = float(norm.get("depth_clip", 1.0))
-    rgb_norm = norm.get("rgb", "scale_1_255_subtract_mean")
     d = np.asarray(depth, dtype=np.float32)
     depth_mean = np.float32(d.mean())
     if any(c in ("r", "g", "b") for c in channels):
         if rgb is None:
             raise PreprocessError("this model needs an RGB image", "rgb")
-        if rgb_norm not in RGB_NORMALISATIONS:
-            raise KeyError(f"normalisation.rgb {rgb_norm!r}")
         c = np.asarray(rgb)
-        if rgb_norm == "standardise":
+        # each colour plane = value * scale - offsets[channel]
+        if rgb_normalisation(spec) == "standardise":
             ch = c.reshape(-1, 3).astype(np.float64)
             means = ch.mean(axis=0) / 255.0
             spread = max(float(np.sqrt(((ch / 255.0 - means) ** 2).mean())), RGB_STD_FLOOR)
-            means, scale = means.astype(np.float32), np.float32(1.0 / (255.0 * spread))
+            scale = np.float32(1.0 / (255.0 * spread))
+            offsets = means.astype(np.float32) * np.float32(255.0) * scale
         else:
-            mean = np.float32(float(c.mean(dtype=np.float64)) / 255.0)
-            means, scale = np.full(3, mean, np.float32), np.float32(1.0 / 255.0)
-        offsets = means * np.float32(255.0) * scale  # plane = value * scale - offset
+            scale = np.float32(1.0 / 255.0)
+            offsets = np.full(3, np.float32(float(c.mean(dtype=np.float64)) / 255.0), np.float32)
     unknown = [name for name in channels if name not in ("depth", "r", "g", "b")]
     if unknown:
         raise KeyError(unknown[0])
@@ -294,7 +302,7 @@ def normalise_input(rgb: np.ndarray | None, depth: np.ndarray, spec: dict | None
             k = "rgb".index(name)
             plane[...] = c[..., k]  # uint8 -> float32, exact
             plane *= scale
-            plane -= offsets[k] if rgb_norm == "standardise" else means[k]
+            plane -= offsets[k]
     return out
 
 
