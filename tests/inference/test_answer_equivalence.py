@@ -55,6 +55,15 @@ def shipped(make_server):
         yield c, sess, card
 
 
+def _normalise(card: dict):
+    """The old pipeline knew only the GG-CNN colour normalisation; a card with another one (session
+    10's "standardise") is normalised by fsg.preprocess, whose own tests pin it (invariances in
+    tests/core/test_pre_postprocess.py), so the rest of the pipeline is still compared to the old."""
+    from fsg.preprocess import normalise_input, rgb_normalisation
+
+    return ref.normalise_input if rgb_normalisation(card["input"]) == "scale_1_255_subtract_mean" else normalise_input
+
+
 def _old_answer(frame: dict, sess, card: dict, top_k: int, temporal=None, plane=None, pose: bool = True):
     """What the pipeline answered before issue 14's work (pipeline.run_grasp at commit 1382153)."""
     from fsg.geometry import CameraIntrinsics
@@ -77,7 +86,7 @@ def _old_answer(frame: dict, sess, card: dict, top_k: int, temporal=None, plane=
         plane = ensure_plane(sub, ks, None, max_points=2000, iterations=60)
     view = network_view(k, plane, card["input"]["size"], card_resolution(card["input"]))
     _, filled = ref.view_depth(d, view)
-    x = ref.normalise_input(view.warp_image(rgb), filled, card["input"])
+    x = _normalise(card)(view.warp_image(rgb), filled, card["input"])
     names = [o.name for o in sess.get_outputs()]
     outs = {n: o[0, 0] for n, o in zip(names, sess.run(names, {"input": x[None]}), strict=True)}
     T = np.asarray(cam["T_world_camera"], np.float64) if pose else None
