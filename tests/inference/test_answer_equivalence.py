@@ -59,9 +59,10 @@ def _normalise(card: dict):
     """The old pipeline knew only the GG-CNN colour normalisation; a card with another one (session
     10's "standardise") is normalised by fsg.preprocess, whose own tests pin it (invariances in
     tests/core/test_pre_postprocess.py), so the rest of the pipeline is still compared to the old."""
-    from fsg.preprocess import normalise_input, rgb_normalisation
+    from fsg.preprocess import DEFAULT_INPUT_SPEC, normalise_input, rgb_normalisation
 
-    return ref.normalise_input if rgb_normalisation(card["input"]) == "scale_1_255_subtract_mean" else normalise_input
+    old = rgb_normalisation(card["input"]) == DEFAULT_INPUT_SPEC["normalisation"]["rgb"]
+    return ref.normalise_input if old else normalise_input
 
 
 def _old_answer(frame: dict, sess, card: dict, top_k: int, temporal=None, plane=None, pose: bool = True):
