@@ -41,7 +41,21 @@ def test_hand_built_case_gives_known_accuracy_and_height_error():
     assert m["height_mae_mm"] == pytest.approx(10.0, abs=0.05)
     assert m["per_class"]["transparent"]["grasp_accuracy"] == pytest.approx(0.5)  # scenes 0 (ok), 2 (fail)
     assert m["per_class"]["flat"]["grasp_accuracy"] == pytest.approx(0.5)
+    assert m["height_bias_mm"] == pytest.approx(10.0, abs=0.05)  # every h is 10 mm above its label
+    assert "height_slope" not in m  # one label height: no fit
     assert "transparent" in format_table("x", m)
+
+
+def test_the_height_fit_shows_a_head_that_shrinks_heights_towards_a_mean():
+    gt = GraspRectangle.from_grasp(150, 150, 0.3, 60, 30)
+    results = [evaluate_scene(outputs_for(gt, 0.5 * h + 0.02), sample_for(gt, h, "opaque"), CARD)
+               for h in (0.01, 0.04, 0.08, 0.12)]
+    m = summarise(results)
+    assert m["height_slope"] == pytest.approx(0.5, abs=0.01)
+    assert m["height_intercept_mm"] == pytest.approx(20.0, abs=0.3)
+    assert m["height_bias_mm"] == pytest.approx(np.mean([0.02 - 0.5 * h for h in (0.01, 0.04, 0.08, 0.12)]) * 1000,
+                                                 abs=0.3)
+    assert m["per_class"]["opaque"]["height_slope"] == pytest.approx(0.5, abs=0.01)
 
 
 def test_top5_counts_a_lower_ranked_match():

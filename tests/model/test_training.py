@@ -38,6 +38,17 @@ def test_make_example_erases_the_glass_with_its_probability():
     assert np.array_equal(x0, x2)
     with pytest.raises(ValueError, match="glass_erase_p"):
         train(toy_samples(2), TrainConfig(glass_erase_p=1.5), "unused")
+    s.glass_mask = np.asarray(s.depth < 0.999)  # an erased sample's height loss: learnt, or skipped
+    hspec, hheads = input_spec("fsg"), ("quality", "cos2", "sin2", "width", "height")
+    erase = {**no_aug, "glass_erase_p": 1.0}
+    _, _, hw_learn = make_example(s, hspec, hheads, np.random.default_rng(0), TrainConfig(**erase))
+    _, _, hw_skip = make_example(s, hspec, hheads, np.random.default_rng(0),
+                                 TrainConfig(**erase, glass_erase_height="skip"))
+    _, _, hw_kept = make_example(s, hspec, hheads, np.random.default_rng(0),
+                                 TrainConfig(**no_aug, glass_erase_height="skip"))  # not erased: learnt
+    assert (hw_learn, hw_skip, hw_kept) == (1.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="glass_erase_height"):
+        train(toy_samples(2), TrainConfig(glass_erase_height="sometimes"), "unused")
 
 
 def test_make_example_drops_the_colour_image_with_its_probability():

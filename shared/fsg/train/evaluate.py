@@ -17,6 +17,8 @@ Metrics (per scene, on its crop):
   outliers (specular spikes up to metres behind the surface) that dominate the baselines' mean.
   height_fused_mae_mm: the same for fsg.height_fusion's estimate (h* and h_m combined where they
   agree; the baselines' h* is h_m, so theirs equals height_mae_mm).
+- height_bias_mm: the mean signed error h - h_gt; height_slope, height_intercept_mm: the fit
+  h = slope * h_gt + intercept (slope 1, intercept 0: unbiased; below 1: heights shrunk to a mean).
 - per_class: the same per object category (a scene counts in every category of its objects).
 - inference_ms: median onnxruntime time of one (1, C, 300, 300) forward pass, on the execution
   provider and precision given (fsg.ort_session; `provider`, `precision` in the result: what ran).
@@ -50,6 +52,8 @@ class SceneResult:
     height_err_m: float
     categories: tuple[str, ...]
     height_fused_err_m: float = float("nan")  # of fsg.height_fusion's estimate
+    height_m: float = float("nan")  # h of the best grasp (the head's h*, else h_m)
+    height_true_m: float = float("nan")  # its label h_gt
 
 
 def load_card(model_path: str | Path, card_path: str | Path | None = None) -> dict:
@@ -85,7 +89,7 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
     top1 = bool(truths) and any(grasp_match(grasps[0].grasp, t) for t in truths)
     top5 = bool(truths) and any(grasp_match(g.grasp, t) for g in grasps[:top_k] for t in truths)
     best = grasps[0]
-    err = fused_err = float("nan")
+    err = fused_err = h = h_gt = float("nan")
     cats: tuple[str, ...] = ()
     if truths:
         matched = [i for i, t in enumerate(truths) if grasp_match(best.grasp, t)]
@@ -103,19 +107,33 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
             err = abs(h - h_gt) if math.isfinite(h) else float("nan")
             if math.isfinite(h):
                 fused_err = abs(fuse_height(h, best.h_sigma, h_meas).height_m - h_gt)
-    return SceneResult(sample.scene_id, top1, top5, err, cats, fused_err)
+    return SceneResult(sample.scene_id, top1, top5, err, cats, fused_err, h, h_gt)
+
+
+def height_fit(pairs: np.ndarray) -> dict:
+    """Least-squares h = slope * h_gt + intercept over (h_gt, h) pairs in metres: a slope below 1 with a
+    positive intercept is a head that shrinks heights towards a mean. Empty where the labels do not
+    spread (fewer than 2 distinct heights)."""
+    if len(pairs) < 2 or np.ptp(pairs[:, 0]) < 1e-6:
+        return {}
+    slope, intercept = np.polyfit(pairs[:, 0], pairs[:, 1], 1)
+    return {"height_slope": float(slope), "height_intercept_mm": float(intercept * 1000)}
 
 
 def summarise(results: list[SceneResult]) -> dict:
     def block(rs):
         errs = [r.height_err_m for r in rs if math.isfinite(r.height_err_m)]
         fused = [r.height_fused_err_m for r in rs if math.isfinite(r.height_fused_err_m)]
+        pairs = np.array([(r.height_true_m, r.height_m) for r in rs
+                          if math.isfinite(r.height_m) and math.isfinite(r.height_true_m)]).reshape(-1, 2)
         return {"scenes": len(rs),
                 "grasp_accuracy": float(np.mean([r.top1 for r in rs])) if rs else float("nan"),
                 "grasp_accuracy_top5": float(np.mean([r.top5 for r in rs])) if rs else float("nan"),
                 "height_mae_mm": float(np.mean(errs) * 1000) if errs else None,
                 "height_median_ae_mm": float(np.median(errs) * 1000) if errs else None,
-                "height_fused_mae_mm": float(np.mean(fused) * 1000) if fused else None}
+                "height_fused_mae_mm": float(np.mean(fused) * 1000) if fused else None,
+                "height_bias_mm": float(np.mean(pairs[:, 1] - pairs[:, 0]) * 1000) if len(pairs) else None,
+                **height_fit(pairs)}
 
     out = block(results)
     per = defaultdict(list)

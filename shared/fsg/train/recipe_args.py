@@ -40,6 +40,9 @@ def add_recipe_args(p) -> None:
     p.add_argument("--glass-erase", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's transparent objects are erased from "
                         "its depth (inpainted from the table around them): clear glass the camera does not see")
+    p.add_argument("--glass-erase-height", choices=("learn", "skip"), default="learn",
+                   help="the height loss of a sample whose glass was erased: learnt as for any sample (default), "
+                        "or skipped (its grasp maps still learn): a height the depth no longer shows is not taught")
     p.add_argument("--rgb-drop", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's colour image is made one flat colour "
                         "(modality dropout: the network also learns to find objects from the depth alone)")
@@ -65,5 +68,6 @@ def config_from_args(args) -> TrainConfig:
                        max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                        height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
                        height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
+                       glass_erase_height=args.glass_erase_height,
                        rgb_drop_p=args.rgb_drop, rgb_norm=args.rgb_norm, doconv=False if args.no_doconv else None,
                        photometric=not args.no_photometric)

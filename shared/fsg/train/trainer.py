@@ -97,9 +97,10 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     """(input (C, S, S), labels (len(heads), S, S), height_weight) for one sample; rng=None: no augmentation."""
     rgb, depth, rects = s.rgb, s.depth, s.rects
     extra = [s.height_map_m] if s.height_map_m is not None else []
+    erased = False
     if rng is not None and cfg.augment:
         if cfg.glass_erase_p > 0 and s.glass_mask is not None and rng.random() < cfg.glass_erase_p:
-            depth = erase_glass(depth, s.glass_mask)
+            depth, erased = erase_glass(depth, s.glass_mask), True
         rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra,
                                            AugmentConfig(photometric=cfg.photometric))
         if cfg.rgb_drop_p > 0 and rgb is not None and "r" in spec["channels"] and rng.random() < cfg.rgb_drop_p:
@@ -110,6 +111,8 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     x = normalise_input(rgb if "r" in spec["channels"] else None, depth, spec)
     y = stack_labels(maps, label_heads(heads))
     hw = 1.0 if (s.heights_m is not None or s.height_map_m is not None) else 0.0
+    if erased and cfg.glass_erase_height == "skip":
+        hw = 0.0
     if crop is not None and crop < depth.shape[0]:
         H, W = depth.shape
         if rects:  # centre on one grasp (a random one when augmenting), then jitter
@@ -236,6 +239,8 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     """
     if not samples:
         raise ValueError("no training samples")
+    if cfg.glass_erase_height not in ("learn", "skip"):
+        raise ValueError(f"glass_erase_height must be 'learn' or 'skip', got {cfg.glass_erase_height!r}")
     for name in ("glass_erase_p", "rgb_drop_p"):
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             raise ValueError(f"{name} must lie in [0, 1], got {getattr(cfg, name)}")
