@@ -2,6 +2,9 @@
 
 Batch making (augmentation, label painting, normalisation: numpy and OpenCV, which release the GIL)
 takes about a fifth of an FSG step on a 2-core CPU, where torch leaves part of the second core idle.
+Measured on a 2-core AMD EPYC (one epoch over 270 samples, 3 runs each, paired): the training loop's
+median 54 s against 68 s without, a noisy machine (paired ratios 0.72-1.27); the process's peak
+memory about 400 MiB higher (the thread's own malloc arena).
 The producer thread is the only consumer of the wrapped iterator, so it draws its random numbers
 in the same order as a plain loop: the batches, and so the trained weights, are the same.
 """
