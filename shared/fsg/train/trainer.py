@@ -8,8 +8,7 @@ and normalised with the service's fsg.preprocess.normalise_input using the model
 spec. To save CPU time, training steps see a random `train_crop` x `train_crop` window (default
 160 px, around a random grasp) of the normalised 300 x 300 input; the network is fully
 convolutional, normalisation is computed over the whole 300 x 300 crop exactly as at inference,
-and validation runs on the full 300 x 300 input. The next batch is made on a second thread while the
-network computes (fsg.train.prefetch; same batches). Deterministic for a seed (single process).
+and validation runs on the full 300 x 300 input. Deterministic for a seed (single process).
 Checkpoints: OUT/best.pt (lowest validation loss), OUT/last.pt; OUT/history.json per epoch
 (fsg.train.checkpoints); the settings: fsg.train.config.TrainConfig.
 
@@ -56,7 +55,6 @@ from .checkpoints import (
 from .config import RGB_NORMS, TrainConfig, epoch_lr, resolve_bf16
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
-from .prefetch import prefetched
 
 log = logging.getLogger(__name__)
 
@@ -189,7 +187,7 @@ def evaluate_loss(model, samples, idx, cfg, spec) -> dict[str, float]:
     model.eval()
     tot, n = {}, 0
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=resolve_bf16(cfg.bf16)):
-        for x, y, hw in prefetched(batches(samples, idx, cfg, spec, heads, None, None)):
+        for x, y, hw in batches(samples, idx, cfg, spec, heads, None, None):
             ls = map_losses(model(x), y, heads, hw, cfg.height_loss_region)
             for k, v in ls.items():
                 tot[k] = tot.get(k, 0.0) + float(v) * len(x)
@@ -310,7 +308,7 @@ def _train_epoch(run: _Run, epoch: int, samples: list[GraspSample], tr_idx: np.n
     order = run.rng.permutation(tr_idx)
     sums = {}
     nb = 0
-    bar = tqdm(prefetched(batches(samples, order, cfg, spec, heads, run.rng, cfg.train_crop)),
+    bar = tqdm(batches(samples, order, cfg, spec, heads, run.rng, cfg.train_crop),
                total=math.ceil(len(order) / cfg.batch_size), desc=f"{cfg.model} epoch {epoch + 1}/{cfg.epochs}",
                disable=not progress, leave=False)
     for x, y, hw in bar:
