@@ -23,6 +23,7 @@ def epoch_lr(cfg, epoch: int) -> float:
 
 #: TrainConfig.rgb_norm -> the card's normalisation.rgb (fsg.preprocess.RGB_NORMALISATIONS)
 RGB_NORMS = {"mean": "scale_1_255_subtract_mean", "standardise": "standardise"}
+GLASS_ERASE_HEIGHTS = ("learn", "skip")  # an erased sample's height loss: learnt, or weight 0
 
 
 @dataclass
@@ -56,7 +57,7 @@ colour image is dropped (fsg.train.augment.drop_rgb), and the colour input's nor
     height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
     glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
-    glass_erase_height: str = "learn"  # an erased sample's height loss: "learn" it, or "skip" it (weight 0)
+    glass_erase_height: str = "learn"  # an erased sample's height loss (GLASS_ERASE_HEIGHTS): "learn", or "skip" (weight 0)
     rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
     rgb_norm: str = "mean"  # the colour input's normalisation (RGB_NORMS): GG-CNN's global mean, or "standardise"
 

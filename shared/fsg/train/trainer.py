@@ -52,7 +52,7 @@ from .checkpoints import (
     set_rng_states,
     write_atomic,
 )
-from .config import RGB_NORMS, TrainConfig, epoch_lr, resolve_bf16
+from .config import GLASS_ERASE_HEIGHTS, RGB_NORMS, TrainConfig, epoch_lr, resolve_bf16
 from .datasets import GraspSample
 from .labels import paint_labels, stack_labels
 
@@ -237,8 +237,8 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     """
     if not samples:
         raise ValueError("no training samples")
-    if cfg.glass_erase_height not in ("learn", "skip"):
-        raise ValueError(f"glass_erase_height must be 'learn' or 'skip', got {cfg.glass_erase_height!r}")
+    if cfg.glass_erase_height not in GLASS_ERASE_HEIGHTS:
+        raise ValueError(f"glass_erase_height must be one of {GLASS_ERASE_HEIGHTS}, got {cfg.glass_erase_height!r}")
     for name in ("glass_erase_p", "rgb_drop_p"):
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             raise ValueError(f"{name} must lie in [0, 1], got {getattr(cfg, name)}")
