@@ -250,3 +250,44 @@ def test_time_cap_early_stopping_and_resume_checks(tmp_path):
                  progress=False, resume=True)
     assert done["epochs"] == 2 and done["stop_reason"] == "early_stopping"  # an early-stopped run stays stopped
     assert load_checkpoint(tmp_path / "es" / "best.pt").spec.name == "ggcnn2-depth"
+
+
+def test_training_layout_is_channels_last_and_changes_only_rounding(tmp_path, monkeypatch):
+    """Training runs the network and its batches in NHWC (TRAIN_MEMORY_FORMAT, for speed): the same
+    gradients as NCHW but for float rounding, the same losses over a short run, and best.pt
+    reloads as a plain (NCHW) model whose outputs match the trained one's."""
+    from fsg.train import trainer
+
+    samples = toy_samples(6, seed=4)
+    cfg = TrainConfig(model="fsg", epochs=2, batch_size=3, train_crop=64, threads=1, patience=5, bf16=False,
+                      doconv=False)  # the shipped recipe's plain convolutions
+    heads = build_model("fsg").output_names
+    x, y, hw = next(trainer.batches(samples, np.arange(3), cfg, input_spec("fsg"), heads, None, None))
+    assert x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+
+    def grads(fmt):
+        torch.manual_seed(0)
+        m = build_model("fsg", doconv=False).to(memory_format=fmt)
+        sum(map_losses(m(x.contiguous(memory_format=fmt)), y, heads, hw).values()).backward()
+        return {k: p.grad for k, p in m.named_parameters()}
+
+    g_nhwc, g_nchw = grads(torch.channels_last), grads(torch.contiguous_format)
+    for k in g_nchw:  # other summation orders (and a ReLU at 0 may flip): relative to the norm
+        assert float((g_nhwc[k] - g_nchw[k]).norm() / g_nchw[k].norm()) < 1e-2, k
+
+    fast = train(samples, cfg, tmp_path / "nhwc", progress=False)
+    monkeypatch.setattr(trainer, "TRAIN_MEMORY_FORMAT", torch.contiguous_format)
+    plain = train(samples, cfg, tmp_path / "nchw", progress=False)
+    for a, b in zip(fast["history"], plain["history"]):
+        assert a["val"]["total"] == pytest.approx(b["val"]["total"], rel=1e-3)
+    state = torch.load(tmp_path / "nhwc" / "last.pt", weights_only=False)["state_dict"]
+    assert any(v.dim() == 4 and v.is_contiguous(memory_format=torch.channels_last) and not v.is_contiguous()
+               for v in state.values())
+    model = load_checkpoint(tmp_path / "nhwc" / "last.pt")
+    assert all(p.is_contiguous() for p in model.parameters())
+    trained = build_model("fsg", doconv=False).to(memory_format=torch.channels_last)
+    trained.load_state_dict(state)
+    with torch.no_grad():
+        want, got = trained.eval()(x), model(x.contiguous())
+    for g, w in zip(got, want, strict=True):  # one map per head
+        torch.testing.assert_close(g, w, rtol=1e-4, atol=1e-5)

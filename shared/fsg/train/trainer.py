@@ -175,10 +175,20 @@ def split_indices(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, n
     return np.sort(perm[n_val:]), np.sort(perm[:n_val])
 
 
+#: Memory layout of the network and its input batches in training and validation: NHWC ("channels
+#: last"). oneDNN's convolutions run FSG's forward and backward pass about 1.7x faster in it than in
+#: NCHW on a 2-core AVX2 CPU (batch 32 at 160 px, fp32); the same function, other float rounding.
+#: Checkpoints hold the same values either way, and export (fsg.model.export) rebuilds an NCHW model.
+TRAIN_MEMORY_FORMAT = torch.channels_last
+
+
 def batches(samples, idx, cfg, spec, heads, rng, crop):
+    """(inputs (B, C, S, S) in TRAIN_MEMORY_FORMAT, labels (B, len(label heads), S, S), height
+    weights (B,)) for the samples idx in batches of cfg.batch_size; rng None: no augmentation."""
     for b in range(0, len(idx), cfg.batch_size):
         ex = [make_example(samples[i], spec, heads, rng, cfg, crop) for i in idx[b:b + cfg.batch_size]]
-        yield (torch.from_numpy(np.stack([e[0] for e in ex])), torch.from_numpy(np.stack([e[1] for e in ex])),
+        x = torch.from_numpy(np.stack([e[0] for e in ex])).contiguous(memory_format=TRAIN_MEMORY_FORMAT)
+        yield (x, torch.from_numpy(np.stack([e[1] for e in ex])),
                torch.tensor([e[2] for e in ex], dtype=torch.float32))
 
 
@@ -255,7 +265,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     keep_freed_memory()  # no page faults on every step's activations (fsg.train.allocator)
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
-    model = build_model(cfg.model, cfg.doconv)
+    model = build_model(cfg.model, cfg.doconv).to(memory_format=TRAIN_MEMORY_FORMAT)
     spec = input_spec(cfg.model, cfg.rgb_norm)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     tr_idx, va_idx = split_indices(len(samples), cfg.val_fraction, cfg.seed)
