@@ -110,3 +110,52 @@ def test_ood_suite_command_generates_scores_and_writes_cards(tmp_path):
     assert card["metrics_ood"]["camera_0.6m"] == res["fsg"]["camera_0.6m"]
     bad = subprocess.run(cmd[:5] + ["nope"] + cmd[6:], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "unknown suite" in bad.stderr
+
+
+def test_height_plot_draws_the_pairs_per_class_and_refuses_scenes_without_heights(tmp_path):
+    import cv2
+    from fsg.train.height_plot import height_pairs, plot_height_fit
+
+    gt = GraspRectangle.from_grasp(150, 150, 0.3, 60, 30)
+    hs, cats = (0.01, 0.04, 0.08, 0.12), ("opaque", "flat", "opaque", "transparent")
+    results = [evaluate_scene(outputs_for(gt, 0.5 * h + 0.02), sample_for(gt, h, c), CARD) for h, c in zip(hs, cats)]
+    pairs = height_pairs(results)
+    assert sorted(pairs) == ["all", "flat", "opaque", "transparent"]
+    assert pairs["all"].shape == (4, 2) and pairs["opaque"].shape == (2, 2)
+    np.testing.assert_allclose(pairs["opaque"][:, 0], [0.01, 0.08])
+    np.testing.assert_allclose(pairs["opaque"][:, 1], [0.025, 0.06], atol=5e-4)  # the head's h* = 0.5 h + 20 mm
+    img = cv2.imread(str(plot_height_fit(results, tmp_path / "h.png", "shrinking head")))
+    assert img is not None and img.shape[0] > 300 and img.shape[1] > 800  # 2 rows x 3 panels
+    no_height = [evaluate_scene(outputs_for(gt, 0.05), GraspSample(None, np.ones((300, 300), np.float32), [gt], None,
+                                                                   [("flat",)], [0], None, "flat"), CARD)]
+    with pytest.raises(ValueError, match="no scene has both"):
+        plot_height_fit(no_height, tmp_path / "none.png", "x")
+    assert not (tmp_path / "none.png").exists()
+
+
+def test_eval_cli_writes_the_height_plot_beside_its_json(tmp_path):
+    """fsg eval --height-plot on the shipped FSG and 2 generated scenes: the metrics and the picture;
+    with --suite it is refused before anything runs."""
+    import json
+    from pathlib import Path
+
+    pytest.importorskip("pybullet")
+    from fsg.cli import main
+    from fsg.sim.dataset import generate
+
+    generate(tmp_path / "d", scenes=2, split="test", seed=3, progress=False)
+    model = str(Path(__file__).resolve().parents[2] / "models" / "fsg.onnx")
+    rc = main(["eval", "--model", model, "--data", str(tmp_path / "d"), "--json", str(tmp_path / "m.json"),
+               "--height-plot", str(tmp_path / "h.png"), "--threads", "1"])
+    assert rc == 0 and json.loads((tmp_path / "m.json").read_text())["scenes"] == 2
+    assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["eval", "--model", model, "--suite", "ood", "--height-plot", str(tmp_path / "s.png")]) == 2
+    assert not (tmp_path / "s.png").exists()
+
+
+def test_no_height_fit_over_labels_that_barely_spread():
+    """Flat objects' labels span a few millimetres: a slope over them is noise, so none is given."""
+    gt = GraspRectangle.from_grasp(150, 150, 0.3, 60, 30)
+    results = [evaluate_scene(outputs_for(gt, 0.03 - h), sample_for(gt, h, "flat"), CARD) for h in (0.001, 0.003, 0.005)]
+    m = summarise(results)
+    assert "height_slope" not in m and m["height_bias_mm"] == pytest.approx(30 - 2 * 3, abs=0.3)

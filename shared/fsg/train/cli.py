@@ -70,6 +70,9 @@ def _eval(args) -> int:
         print("error: --erase-glass is a probe: its figures are not written into the cards (drop --write-cards)",
               file=sys.stderr)
         return 2
+    if args.suite and args.height_plot:
+        print("error: --height-plot draws one evaluation: give it with --data, not --suite", file=sys.stderr)
+        return 2
     if args.suite:
         from .ood import OOD_SUITES, evaluate_suites, format_suites, write_json
 
@@ -105,14 +108,24 @@ def _eval(args) -> int:
                                   resolution_m=card_resolution(card.get("input")))
     if args.erase_glass:
         samples = erase_glass_samples(samples)
+    scenes = []
     metrics = evaluate_model(args.model, samples, card, threads=args.threads, provider=args.provider,
-                             precision=args.precision)
+                             precision=args.precision, scenes=scenes)
     if args.erase_glass:
         metrics["glass_erased"] = True
-    print(format_table(card.get("name", Path(args.model).stem), metrics))
+    name = card.get("name", Path(args.model).stem)
+    print(format_table(name, metrics))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(metrics, indent=1) + "\n")
+    if args.height_plot:
+        from .height_plot import plot_height_fit
+
+        try:
+            print(f"wrote {plot_height_fit(scenes, args.height_plot, f'{name} ({args.model}) on {args.data}')}")
+        except ValueError as e:
+            print(f"error: --height-plot: {e}", file=sys.stderr)
+            return 2
     return 0
 
 
@@ -157,6 +170,8 @@ def register(subparsers) -> None:
                    help="a probe: score with the glass erased from the depth (inpainted from the table, as "
                         "fsg train --glass-erase does): how much the network finds glass by its colour alone")
     p.add_argument("--json", default=None, help="write the metrics here")
+    p.add_argument("--height-plot", default=None, metavar="PNG",
+                   help="--data: draw the top grasp's height against its label per class (fsg.train.height_plot)")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     add_runtime_args(p, "cpu", "fp32")  # default: the reference the cards' metrics were measured on
     p.set_defaults(func=_eval)

@@ -18,7 +18,8 @@ Metrics (per scene, on its crop):
   height_fused_mae_mm: the same for fsg.height_fusion's estimate (h* and h_m combined where they
   agree; the baselines' h* is h_m, so theirs equals height_mae_mm).
 - height_bias_mm: the mean signed error h - h_gt; height_slope, height_intercept_mm: the fit
-  h = slope * h_gt + intercept (slope 1, intercept 0: unbiased; below 1: heights shrunk to a mean).
+  h = slope * h_gt + intercept (slope 1, intercept 0: unbiased; below 1: heights shrunk to a mean),
+  where the labels spread over at least HEIGHT_FIT_MIN_SPREAD_M.
 - per_class: the same per object category (a scene counts in every category of its objects).
 - inference_ms: median onnxruntime time of one (1, C, 300, 300) forward pass, on the execution
   provider and precision given (fsg.ort_session; `provider`, `precision` in the result: what ran).
@@ -110,11 +111,16 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
     return SceneResult(sample.scene_id, top1, top5, err, cats, fused_err, h, h_gt)
 
 
+#: The least spread of label heights (m) a height fit is made over: over a narrower one (a class of
+#: flat objects, 1-5 mm) the slope is noise.
+HEIGHT_FIT_MIN_SPREAD_M = 0.01
+
+
 def height_fit(pairs: np.ndarray) -> dict:
     """Least-squares h = slope * h_gt + intercept over (h_gt, h) pairs in metres: a slope below 1 with a
-    positive intercept is a head that shrinks heights towards a mean. Empty where the labels do not
-    spread (fewer than 2 distinct heights)."""
-    if len(pairs) < 2 or np.ptp(pairs[:, 0]) < 1e-6:
+    positive intercept is a head that shrinks heights towards a mean. Empty where the labels spread
+    less than HEIGHT_FIT_MIN_SPREAD_M."""
+    if len(pairs) < 2 or np.ptp(pairs[:, 0]) < HEIGHT_FIT_MIN_SPREAD_M:
         return {}
     slope, intercept = np.polyfit(pairs[:, 0], pairs[:, 1], 1)
     return {"height_slope": float(slope), "height_intercept_mm": float(intercept * 1000)}
@@ -145,8 +151,10 @@ def summarise(results: list[SceneResult]) -> dict:
 
 
 def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dict | None = None,
-                   threads: int = 2, progress: bool = True, provider: str = "cpu", precision: str = "fp32") -> dict:
-    """Metrics of the module docstring; `provider` / `precision` as fsg.ort_session.make_session."""
+                   threads: int = 2, progress: bool = True, provider: str = "cpu", precision: str = "fp32",
+                   scenes: list[SceneResult] | None = None) -> dict:
+    """Metrics of the module docstring; `provider` / `precision` as fsg.ort_session.make_session;
+    `scenes`, where given, receives each scored scene's SceneResult (e.g. for fsg.train.height_plot)."""
     from tqdm import tqdm
 
     card = card or load_card(model_path)
@@ -163,6 +171,8 @@ def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dic
         raw = sess.run(None, {"input": x})
         times.append(time.perf_counter() - t)
         results.append(evaluate_scene(dict(zip(names, raw)), s, card))
+    if scenes is not None:
+        scenes.extend(results)
     out = summarise(results)
     out["inference_ms"] = float(np.median(times) * 1000) if times else None
     out["onnxruntime_threads"] = threads
