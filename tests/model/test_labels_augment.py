@@ -139,3 +139,55 @@ def test_erase_glass_replaces_the_glass_by_the_table_around_it():
     assert np.array_equal(out[far], depth[far])  # only the grown mask changes
     assert np.array_equal(erase_glass(depth, np.zeros_like(mask)), depth)
     assert np.array_equal(erase_glass(depth, np.ones_like(mask)), depth)  # no table left to fill from
+
+
+def _paint_one_by_one(rects, shape, heights_m=None, height_map_m=None, width_scale_px=150.0, height_scale_m=0.2):
+    """The painter as it was before its owner map: one full-image mask per rectangle, painted over
+    the earlier ones (the reference the fast painter must equal bit for bit)."""
+    import cv2
+
+    def compact(r):  # the centre third, one rectangle at a time
+        p = r.points
+        c = p.mean(axis=0)
+        u = (p[1] - p[0]) / 2.0 * (1.0 / 3.0)
+        v = (p[2] - p[1]) / 2.0
+        return np.stack([c - u - v, c + u - v, c + u + v, c - u + v])
+
+    maps = {k: np.zeros(shape, np.float32) for k in ("quality", "cos2", "sin2", "width", "height")}
+    for i, r in enumerate(rects):
+        mask = np.zeros(shape, np.uint8)
+        pts = np.round(compact(r) * 16.0).astype(np.int32).reshape(-1, 1, 2)
+        cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
+        mask = mask.astype(bool)
+        if not mask.any():
+            continue
+        theta = r.angle
+        maps["quality"][mask] = 1.0
+        maps["cos2"][mask] = math.cos(2 * theta)
+        maps["sin2"][mask] = math.sin(2 * theta)
+        maps["width"][mask] = min(max(r.width / width_scale_px, 0.0), 1.0)
+        if heights_m is not None:
+            maps["height"][mask] = min(max(float(heights_m[i]) / height_scale_m, 0.0), 1.0)
+        elif height_map_m is not None:
+            maps["height"][mask] = np.clip(np.asarray(height_map_m, np.float32)[mask] / height_scale_m, 0, 1)
+    return maps
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_owner_map_painter_equals_painting_one_by_one(seed):
+    """Hundreds of overlapping rectangles, some across the border and some wholly outside, with
+    heights per rectangle, a height map or none: the same maps bit for bit as the reference."""
+    rng = np.random.default_rng(seed)
+    shape = (300, 300) if seed % 2 == 0 else (160, 200)
+    rects = [GraspRectangle.from_grasp(float(rng.uniform(-40, shape[1] + 40)), float(rng.uniform(-40, shape[0] + 40)),
+                                       float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(2, 220)),
+                                       float(rng.uniform(2, 60))) for _ in range(250)]
+    heights = [float(v) for v in rng.uniform(-0.02, 0.3, len(rects))]
+    hmap = rng.uniform(-0.01, 0.25, shape).astype(np.float32)
+    for kw in ({"heights_m": heights}, {"height_map_m": hmap}, {}):
+        got, want = paint_labels(rects, shape, **kw), _paint_one_by_one(rects, shape, **kw)
+        for k in want:
+            assert got[k].dtype == np.float32 and np.array_equal(got[k], want[k]), (k, kw.keys())
+    assert paint_labels(rects, shape)["quality"].any()
+    assert not paint_labels([GraspRectangle.from_grasp(-100, -100, 0.0, 20, 10)], shape)["quality"].any()
+    assert not paint_labels([], shape)["quality"].any()

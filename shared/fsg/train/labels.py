@@ -25,21 +25,20 @@ DEFAULT_WIDTH_SCALE_PX = 150.0
 DEFAULT_HEIGHT_SCALE_M = 0.2
 
 
+def compact_polygons(points: np.ndarray, fraction: float = 1.0 / 3.0) -> np.ndarray:
+    """Corners (N, 4, 2) of N rectangles' corners `points` (N, 4, 2) each shrunk to `fraction` of
+    its opening width about its centre."""
+    p = np.asarray(points, np.float64)
+    c = p.mean(axis=1)
+    u = (p[:, 1] - p[:, 0]) / 2.0  # half the opening, along the closing line
+    v = (p[:, 2] - p[:, 1]) / 2.0  # half the jaw length
+    u = u * fraction
+    return np.stack([c - u - v, c + u - v, c + u + v, c - u + v], axis=1)
+
+
 def compact_polygon(rect: GraspRectangle, fraction: float = 1.0 / 3.0) -> np.ndarray:
     """Corners (4, 2) of `rect` shrunk to `fraction` of its opening width about its centre."""
-    p = rect.points
-    c = p.mean(axis=0)
-    u = (p[1] - p[0]) / 2.0  # half the opening, along the closing line
-    v = (p[2] - p[1]) / 2.0  # half the jaw length
-    u = u * fraction
-    return np.stack([c - u - v, c + u - v, c + u + v, c - u + v])
-
-
-def _fill_mask(poly: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    mask = np.zeros(shape, np.uint8)
-    pts = np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)
-    cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
-    return mask.astype(bool)
+    return compact_polygons(rect.points[None], fraction)[0]
 
 
 def paint_labels(rects: Sequence[GraspRectangle], shape: tuple[int, int] = (300, 300), *,
@@ -51,6 +50,11 @@ def paint_labels(rects: Sequence[GraspRectangle], shape: tuple[int, int] = (300,
     heights_m: one height (metres above the table) per rectangle, painted constant in its region;
     else height_map_m: a (H, W) map of true object heights (metres), copied inside the regions;
     else the height map stays 0.
+
+    Each region is rasterised once into an owner map (1 + the index of the last rectangle that
+    covers a pixel, cv2.fillPoly at 1/16 px), then every map is read from per-rectangle values
+    through it: the maps of painting the rectangles one over the other, bit for bit, without a
+    full-image mask per rectangle (a scene has up to a few hundred).
     """
     h, w = shape
     if heights_m is not None and len(heights_m) != len(rects):
@@ -58,19 +62,30 @@ def paint_labels(rects: Sequence[GraspRectangle], shape: tuple[int, int] = (300,
     if height_map_m is not None and np.shape(height_map_m) != (h, w):
         raise ValueError(f"height_map_m must have shape {shape}, got {np.shape(height_map_m)}")
     maps = {k: np.zeros((h, w), np.float32) for k in MAP_NAMES}
-    for i, r in enumerate(rects):
-        mask = _fill_mask(compact_polygon(r), (h, w))
-        if not mask.any():
-            continue
+    owner = np.zeros((h, w), np.int32)
+    if len(rects):
+        polys = np.round(compact_polygons(np.stack([r.points for r in rects])) * 16.0).astype(np.int32)
+        for i, pts in enumerate(polys):
+            cv2.fillPoly(owner, [pts.reshape(-1, 1, 2)], i + 1, lineType=cv2.LINE_8, shift=4)
+    painted = owner > 0
+    if not painted.any():
+        return maps
+    who = owner[painted] - 1
+    used = np.unique(who)
+    table = {k: np.zeros(len(rects), np.float32) for k in MAP_NAMES}
+    for i in used:
+        r = rects[i]
         theta = r.angle
-        maps["quality"][mask] = 1.0
-        maps["cos2"][mask] = math.cos(2 * theta)
-        maps["sin2"][mask] = math.sin(2 * theta)
-        maps["width"][mask] = min(max(r.width / width_scale_px, 0.0), 1.0)
+        table["quality"][i] = 1.0
+        table["cos2"][i] = math.cos(2 * theta)
+        table["sin2"][i] = math.sin(2 * theta)
+        table["width"][i] = min(max(r.width / width_scale_px, 0.0), 1.0)
         if heights_m is not None:
-            maps["height"][mask] = min(max(float(heights_m[i]) / height_scale_m, 0.0), 1.0)
-        elif height_map_m is not None:
-            maps["height"][mask] = np.clip(np.asarray(height_map_m, np.float32)[mask] / height_scale_m, 0, 1)
+            table["height"][i] = min(max(float(heights_m[i]) / height_scale_m, 0.0), 1.0)
+    for k in ("quality", "cos2", "sin2", "width") + (("height",) if heights_m is not None else ()):
+        maps[k][painted] = table[k][who]
+    if heights_m is None and height_map_m is not None:
+        maps["height"][painted] = np.clip(np.asarray(height_map_m, np.float32)[painted] / height_scale_m, 0, 1)
     return maps
 
 
