@@ -176,7 +176,7 @@ def split_indices(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, n
 
 
 #: Memory layout of the network and its input batches in training and validation: NHWC ("channels
-#: last"). oneDNN's convolutions run FSG's forward and backward pass about 1.7x faster in it than in
+#: last"). oneDNN's convolutions run FSG's forward and backward pass about 1.6x faster in it than in
 #: NCHW on a 2-core AVX2 CPU (batch 32 at 160 px, fp32); the same function, other float rounding.
 #: Checkpoints hold the same values either way, and export (fsg.model.export) rebuilds an NCHW model.
 TRAIN_MEMORY_FORMAT = torch.channels_last
