@@ -33,7 +33,8 @@ class TrainConfig:
     window (px of the 300 x 300 input), CPU threads, bf16 autocast, augmentation, a time cap
     (minutes, per invocation), the label scales (px, m), the height losses' weights and the share of
 samples whose glass is erased from the depth (fsg.train.augment.erase_glass) and the share whose
-colour image is dropped (fsg.train.augment.drop_rgb), and the colour input's normalisation."""
+colour image is dropped (fsg.train.augment.drop_rgb), the colour input's normalisation, and for a
+fine-tune the checkpoint it starts from and the heads it trains (fsg.train.finetune)."""
 
     model: str = "fsg"
     epochs: int = 30
@@ -60,6 +61,8 @@ colour image is dropped (fsg.train.augment.drop_rgb), and the colour input's nor
     glass_erase_height: str = "learn"  # an erased sample's height loss (GLASS_ERASE_HEIGHTS): "learn", or "skip" (weight 0)
     rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
     rgb_norm: str = "mean"  # the colour input's normalisation (RGB_NORMS): GG-CNN's global mean, or "standardise"
+    init_from: str | None = None  # a checkpoint (best.pt / last.pt) whose weights start the run (fsg.train.finetune)
+    train_heads: str | None = None  # "height,height_logvar": train only these heads, the rest frozen; None: all
 
 
 def resolve_bf16(choice: bool | None, recorded: bool | None = None, flags: frozenset[str] | None = None) -> bool:

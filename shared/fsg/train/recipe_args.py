@@ -49,6 +49,12 @@ def add_recipe_args(p) -> None:
     p.add_argument("--rgb-norm", choices=("mean", "standardise"), default="mean",
                    help="the colour input: minus one global mean (GG-CNN), or standardised per crop (each "
                         "channel minus its mean, over one spread), recorded in the model card")
+    p.add_argument("--init-from", default=None, metavar="CKPT",
+                   help="fine-tune: start from this checkpoint's weights (an fsg train best.pt / last.pt of the "
+                        "same model, colour normalisation and label scales; a fresh optimiser)")
+    p.add_argument("--train-heads", default=None, metavar="H[,H...]",
+                   help="train only these output heads (e.g. height,height_logvar), the trunk and the other "
+                        "heads frozen: their outputs stay bit-identical")
 
 
 def bf16_choice(args) -> bool | None:
@@ -70,4 +76,4 @@ def config_from_args(args) -> TrainConfig:
                        height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
                        glass_erase_height=args.glass_erase_height,
                        rgb_drop_p=args.rgb_drop, rgb_norm=args.rgb_norm, doconv=False if args.no_doconv else None,
-                       photometric=not args.no_photometric)
+                       photometric=not args.no_photometric, init_from=args.init_from, train_heads=args.train_heads)

@@ -111,6 +111,8 @@ def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", trai
         "wall_time_s": summary["wall_time_s"], "torch_threads": summary["config"].get("threads", threads), "torch_version": torch.__version__,
         "command": command,
     }
+    if summary.get("init_from"):  # a fine-tune: the checkpoint it started from (fsg.train.finetune)
+        card["training"]["init_from"] = summary["init_from"]
     card["onnx_sha256"] = sha256_file(onnx_path)
     card["parity_max_abs"] = {"random": par_r, "real": par_x}
     write_card(card, onnx_path.with_suffix(".json"))

@@ -54,6 +54,7 @@ from .checkpoints import (
 )
 from .config import GLASS_ERASE_HEIGHTS, RGB_NORMS, TrainConfig, epoch_lr, resolve_bf16
 from .datasets import GraspSample
+from .finetune import load_init_weights, parse_heads, trainable_parameters
 from .labels import paint_labels, stack_labels
 
 log = logging.getLogger(__name__)
@@ -265,9 +266,12 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     keep_freed_memory()  # no page faults on every step's activations (fsg.train.allocator)
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
-    model = build_model(cfg.model, cfg.doconv).to(memory_format=TRAIN_MEMORY_FORMAT)
+    model = build_model(cfg.model, cfg.doconv)
+    heads = parse_heads(cfg.train_heads, model.output_names)
+    init = load_init_weights(model, cfg) if cfg.init_from else None
+    model = model.to(memory_format=TRAIN_MEMORY_FORMAT)
     spec = input_spec(cfg.model, cfg.rgb_norm)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = torch.optim.Adam(trainable_parameters(model, heads), lr=cfg.lr)
     tr_idx, va_idx = split_indices(len(samples), cfg.val_fraction, cfg.seed)
     run = _Run(cfg, out, model, opt, np.random.default_rng(cfg.seed), samples_fingerprint(samples))
     if resume:
@@ -287,6 +291,8 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
                "best_val_loss": run.best, "stop_reason": run.stop, "wall_time_s": round(max(wall, run.done_s), 1),
                "session_wall_time_s": round(time.time() - t0, 1), "resumed_from_epoch": run.start if resume else None,
                "n_train": int(len(tr_idx)), "n_val": int(len(va_idx)), "history": run.history}
+    if init is not None:
+        summary["init_from"] = init
     write_atomic(json.dumps(summary, indent=1), out / "summary.json")
     return summary
 
