@@ -176,7 +176,46 @@ def register(subparsers) -> None:
     add_runtime_args(p, "cpu", "fp32")  # default: the reference the cards' metrics were measured on
     p.set_defaults(func=_eval)
 
+    p = subparsers.add_parser("compose", help="one FSG ONNX model from the grasp maps of one network and the "
+                                              "height maps of another (fsg.train.compose)")
+    p.add_argument("--grasp", required=True, help="ONNX of the network whose quality / angle / width maps are kept")
+    p.add_argument("--height", required=True, help="ONNX of the network whose height and height_logvar maps are kept")
+    p.add_argument("--out", required=True, help="the composite's ONNX path (its card beside it)")
+    p.add_argument("--data", default=None, help="check parity on the first --parity-scenes scenes of this dataset")
+    p.add_argument("--parity-scenes", type=int, default=4)
+    p.set_defaults(func=_compose)
+
     _register_release(subparsers)
+
+
+def _compose(args) -> int:
+    import shlex
+    from pathlib import Path
+
+    from .compose import ComposeError, compose, composite_parity
+
+    parts = ["fsg", "compose", "--grasp", args.grasp, "--height", args.height, "--out", args.out]
+    if args.data:
+        parts += ["--data", args.data, "--parity-scenes", str(args.parity_scenes)]
+    command = " ".join(shlex.quote(a) for a in parts)
+    try:
+        card = compose(args.grasp, args.height, args.out, command=command)
+    except ComposeError as exc:
+        print(f"fsg compose: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out} and its card ({card['onnx_sha256'][:12]})")
+    if args.data:
+        from fsg.view import card_resolution
+
+        from .datasets import load_samples
+
+        samples = load_samples(args.data, limit=args.parity_scenes, progress=False,
+                               resolution_m=card_resolution(card["input"]))
+        worst = composite_parity(args.out, args.grasp, args.height, [(s.rgb, s.depth) for s in samples])
+        card["parity_max_abs"] = {"sources_real": worst}
+        Path(args.out).with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
+        print(f"parity against the two sources on {len(samples)} scenes: max |diff| {worst:.2e}")
+    return 0
 
 
 def _register_release(subparsers) -> None:
