@@ -12,7 +12,8 @@ The composite takes the height network's input normalisation (its card's "input"
 trained on the standardised colour input (`--rgb-norm standardise`) gets it inside the graph: the
 standardisation is invariant to the global offset of GG-CNN's mean normalisation. Each channel
 minus its own mean over the crop, then one spread over the three channels, floored at
-`fsg.preprocess.RGB_STD_FLOOR`, exactly as fsg.preprocess.normalise_input computes it. The other
+`fsg.preprocess.RGB_STD_FLOOR`, as fsg.preprocess.normalise_input computes it (in float32 here
+against float64 there: `composite_parity` measures the difference, 1.7e-4 on real scenes). The other
 way round cannot be undone, and is refused. Needs onnx, not torch.
 """
 
