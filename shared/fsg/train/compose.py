@@ -20,11 +20,12 @@ way round cannot be undone, and is refused. Needs onnx, not torch.
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
+
+from fsg.digest import sha256_file
 
 GRASP_OUTPUTS = ("quality", "cos2", "sin2", "width")
 HEIGHT_OUTPUTS = ("height", "height_logvar")
@@ -33,10 +34,6 @@ CHANNELS = ["depth", "r", "g", "b"]
 
 class ComposeError(ValueError):
     """A pair of networks that cannot be composed; the message names the network and the field."""
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _load(path: str | Path, role: str, outputs: tuple[str, ...]):
@@ -80,11 +77,9 @@ def _standardise_nodes(src: str, dst: str, opset: int):
              {"d0": [0], "d1": [1], "c4": [4], "ax1": [1], "ax123": [1, 2, 3]}.items()]
     inits.append(numpy_helper.from_array(np.array(RGB_STD_FLOOR, np.float32), p + "floor"))
 
-    def mean(inp, out, axes):
-        if opset >= 18:
-            return helper.make_node("ReduceMean", [inp, p + axes], [out], keepdims=1)
-        return helper.make_node("ReduceMean", [inp], [out], axes=[1, 2, 3] if axes == "ax123" else [2, 3],
-                                keepdims=1)
+    # the mean over (3, H, W): axes an input from opset 18, an attribute before
+    var = (helper.make_node("ReduceMean", [p + "sq", p + "ax123"], [p + "var"], keepdims=1) if opset >= 18 else
+           helper.make_node("ReduceMean", [p + "sq"], [p + "var"], axes=[1, 2, 3], keepdims=1))
 
     nodes = [
         helper.make_node("Slice", [src, p + "d0", p + "d1", p + "ax1"], [p + "depth"]),
@@ -92,7 +87,7 @@ def _standardise_nodes(src: str, dst: str, opset: int):
         helper.make_node("GlobalAveragePool", [p + "rgb"], [p + "means"]),  # (N, 3, 1, 1)
         helper.make_node("Sub", [p + "rgb", p + "means"], [p + "centred"]),
         helper.make_node("Mul", [p + "centred", p + "centred"], [p + "sq"]),
-        mean(p + "sq", p + "var", "ax123"),  # (N, 1, 1, 1): one spread over the three channels
+        var,  # (N, 1, 1, 1): one spread over the three channels
         helper.make_node("Sqrt", [p + "var"], [p + "rms"]),
         helper.make_node("Max", [p + "rms", p + "floor"], [p + "spread"]),
         helper.make_node("Div", [p + "centred", p + "spread"], [p + "rgb_std"]),
@@ -157,7 +152,7 @@ def compose(grasp_path: str | Path, height_path: str | Path, out_path: str | Pat
 
 def _card(hcard: dict, gcard: dict, gpath: Path, hpath: Path, out: Path, command: str) -> dict:
     def source(card, path, maps):
-        return {"maps": list(maps), "onnx": str(path), "onnx_sha256": _sha256(path), "name": card.get("name"),
+        return {"maps": list(maps), "onnx": str(path), "onnx_sha256": sha256_file(path), "name": card.get("name"),
                 "input_normalisation": card["input"].get("normalisation"), "training": card.get("training"),
                 "metrics": card.get("metrics")}
 
@@ -166,14 +161,14 @@ def _card(hcard: dict, gcard: dict, gpath: Path, hpath: Path, out: Path, command
     arch = dict(hcard.get("architecture") or {})
     arch["composite"] = ("two FSG trunks in one graph: quality, cos2, sin2 and width from the grasp network "
                          "(its colour input standardised in the graph where it was trained so), height and "
-                         "height_logvar from the height network (fsg.model.compose)")
+                         "height_logvar from the height network (fsg.train.compose)")
     card["architecture"] = arch
     gtr, htr = gcard.get("training") or {}, hcard.get("training") or {}
     card["training"] = {"composition": {"grasp": source(gcard, gpath, GRASP_OUTPUTS),
                                         "height": source(hcard, hpath, HEIGHT_OUTPUTS)},
                         "wall_time_s": round(float(gtr.get("wall_time_s", 0)) + float(htr.get("wall_time_s", 0)), 1),
                         "epochs": f"{gtr.get('epochs', '-')} + {htr.get('epochs', '-')}"}
-    card["onnx_sha256"] = _sha256(out)
+    card["onnx_sha256"] = sha256_file(out)
     card["command"] = command
     return card
 

@@ -9,11 +9,12 @@ integrator can recalibrate the height head on a cell's own data the same way.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import torch
 from torch import nn
+
+from fsg.digest import sha256_file
 
 #: TrainConfig fields a fine-tune must share with its source checkpoint: what the input means and
 #: how the labels are scaled (a mismatch would feed the trunk inputs it never saw).
@@ -60,8 +61,7 @@ def load_init_weights(model: nn.Module, cfg) -> dict:
     except RuntimeError as exc:  # other layers, e.g. DO-Conv against plain convolutions (--no-doconv)
         raise ValueError(f"init_from: {path} does not fit this network (doconv={model.spec.doconv}): "
                          f"{str(exc).splitlines()[0]}") from exc
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    return {"path": str(path), "sha256": digest, "epoch": ck.get("epoch"), "model": ck.get("model_name")}
+    return {"path": str(path), "sha256": sha256_file(path), "epoch": ck.get("epoch"), "model": ck.get("model_name")}
 
 
 def trainable_parameters(model: nn.Module, heads: tuple[str, ...] | None) -> list[nn.Parameter]:
