@@ -14,6 +14,7 @@ from fsg.preprocess import normalise_input
 from fsg.train.compose import ComposeError, compose, composite_parity
 from fsg.train.evaluate import evaluate_model, load_card
 
+from .test_release import _write_cornell
 from .toydata import toy_samples
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
@@ -104,3 +105,25 @@ def test_cli_writes_the_model_and_reports_a_bad_pair(tmp_path, capsys):
     rgbd = _copy(tmp_path, "ggcnn2-rgbd")
     assert main(["compose", "--grasp", str(grasp), "--height", str(rgbd), "--out", str(tmp_path / "x.onnx")]) == 2
     assert "has no output height" in capsys.readouterr().err
+
+
+def test_cli_scores_the_composite_on_a_test_split_into_its_card(tmp_path, capsys):
+    grasp, height = _copy(tmp_path, "fsg", "standardise", dst="g"), _copy(tmp_path, "fsg", dst="h")
+    _write_cornell(tmp_path / "test", 3, 1)
+    out = tmp_path / "m" / "fsg.onnx"
+    assert main(["compose", "--grasp", str(grasp), "--height", str(height), "--out", str(out),
+                 "--test", str(tmp_path / "test"), "--threads", "1"]) == 0
+    card = json.loads(out.with_suffix(".json").read_text())
+    # the metrics are fsg eval's on that split (the same figures evaluated afresh), as fsg release writes them
+    m = card["metrics"]
+    assert m["split"] == "test (unseen objects)" and m["scenes"] == 3
+    again = evaluate_model(out, load_samples_for(tmp_path / "test", card), card, threads=1, progress=False)
+    assert again["grasp_accuracy"] == m["grasp_accuracy"] and again["height_mae_mm"] == m["height_mae_mm"]
+    assert "--test" in card["command"] and "model fsg: 3 scenes" in capsys.readouterr().out
+
+
+def load_samples_for(d, card):
+    from fsg.train.datasets import load_samples
+    from fsg.view import card_resolution
+
+    return load_samples(d, progress=False, resolution_m=card_resolution(card["input"]))

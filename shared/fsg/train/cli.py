@@ -183,6 +183,10 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="the composite's ONNX path (its card beside it)")
     p.add_argument("--data", default=None, help="check parity on the first --parity-scenes scenes of this dataset")
     p.add_argument("--parity-scenes", type=int, default=4)
+    p.add_argument("--test", default=None, metavar="DIR",
+                   help="score the composite on this unseen test split into its card's metrics, as fsg release does")
+    p.add_argument("--test-cache", default=None, help="--test: its pre-processed cache (pickle)")
+    p.add_argument("--threads", type=int, default=2, help="--test: onnxruntime intra-op threads")
     p.set_defaults(func=_compose)
 
     _register_release(subparsers)
@@ -197,6 +201,8 @@ def _compose(args) -> int:
     parts = ["fsg", "compose", "--grasp", args.grasp, "--height", args.height, "--out", args.out]
     if args.data:
         parts += ["--data", args.data, "--parity-scenes", str(args.parity_scenes)]
+    if args.test:
+        parts += ["--test", args.test, "--threads", str(args.threads)]
     command = " ".join(shlex.quote(a) for a in parts)
     try:
         card = compose(args.grasp, args.height, args.out, command=command)
@@ -215,6 +221,18 @@ def _compose(args) -> int:
         card["parity_max_abs"] = {"sources_real": worst}
         Path(args.out).with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
         print(f"parity against the two sources on {len(samples)} scenes: max |diff| {worst:.2e}")
+    if args.test:
+        from fsg.view import card_resolution
+
+        from .datasets import load_samples_cached
+        from .evaluate import format_table
+        from .release import score_card
+
+        samples = load_samples_cached(args.test, "auto", None, args.test_cache,
+                                      resolution_m=card_resolution(card["input"]))
+        metrics = score_card(args.out, card, samples, args.threads)
+        Path(args.out).with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
+        print(format_table(card.get("name", "fsg"), metrics))
     return 0
 
 

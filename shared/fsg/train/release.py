@@ -50,13 +50,29 @@ def _dataset_meta(d) -> dict:
     return {}
 
 
+def score_card(onnx_path: str | Path, card: dict, test_samples: list, threads: int = 2) -> dict:
+    """Score the ONNX model `onnx_path` on the unseen test split (`fsg eval`, CPU fp32 on `threads`
+    onnxruntime threads) into `card["metrics"]`, and where OpenVINO bf16 runs its parity verdict into
+    `card["runtime"]` (a stale verdict is dropped); returns the metrics. The card is not written."""
+    from fsg.bench.model_bench import check_bf16
+
+    from .evaluate import evaluate_model
+
+    metrics = evaluate_model(onnx_path, test_samples, card, threads=threads)
+    card["metrics"] = {**metrics, "split": "test (unseen objects)"}
+    card.pop("runtime", None)
+    runtime = check_bf16(Path(onnx_path), card, {"test": test_samples}, {"test": metrics}, threads)
+    if runtime is not None:  # the OpenVINO bf16 parity verdict that provider auto follows (fsg.ort_session)
+        card["runtime"] = runtime
+    return metrics
+
+
 def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", train_cache=None, test_cache=None,
             command: str | None = None, skip_train: bool = False, resume: bool = False, threads: int = 2) -> dict:
     """Train `cfg` (a TrainConfig; or with skip_train reuse, with resume continue) RUNS/<cfg.model>, export,
     check, evaluate on `threads` onnxruntime threads, write the card."""
     import torch
 
-    from fsg.bench.model_bench import check_bf16
     from fsg.digest import sha256_file
     from fsg.model.export import check_parity, export_onnx, load_checkpoint
     from fsg.preprocess import normalise_input
@@ -64,7 +80,7 @@ def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", trai
     from .cards import base_card, write_card
     from .checkpoints import record_command
     from .datasets import load_samples_cached
-    from .evaluate import evaluate_model, format_table
+    from .evaluate import format_table
     from .trainer import input_spec, train
 
     command = command or " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])
@@ -116,11 +132,7 @@ def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", trai
     card["onnx_sha256"] = sha256_file(onnx_path)
     card["parity_max_abs"] = {"random": par_r, "real": par_x}
     write_card(card, onnx_path.with_suffix(".json"))
-    metrics = evaluate_model(onnx_path, test_samples, card, threads=threads)
-    card["metrics"] = {**metrics, "split": "test (unseen objects)"}
-    runtime = check_bf16(onnx_path, card, {"test": test_samples}, {"test": metrics}, threads)
-    if runtime is not None:  # the OpenVINO bf16 parity verdict that provider auto follows (fsg.ort_session)
-        card["runtime"] = runtime
+    metrics = score_card(onnx_path, card, test_samples, threads)
     card["command"] = command
     write_card(card, onnx_path.with_suffix(".json"))
     (run / "eval.json").write_text(json.dumps(metrics, indent=1) + "\n")
