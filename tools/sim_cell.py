@@ -10,10 +10,11 @@ import numpy as np
 
 
 class SimCell:
-    """World + service + (optionally) executor, wired as in a real cell, in one process."""
+    """World + service + (optionally) executor, wired as in a real cell, in one process. sigma_k: the
+    executor hand's `sigma_k` (fsg.primitives.HandConstants; None: the executor's configured one)."""
 
     def __init__(self, sensor: str = "fuzzy", seed: int = 0, models_dir: str = "models",
-                 executor: bool = True, cell: str = "bench", threads: int = 1):
+                 executor: bool = True, cell: str = "bench", threads: int = 1, sigma_k: float | None = None):
         from fsg.grasp_client import GraspClient
         from fsg.sim.scene import SimWorld
         from fsg_inference.app import create_app
@@ -28,9 +29,12 @@ class SimCell:
         self.grasp_client = GraspClient(self.service.url)
         self.executor = None
         if executor:
+            from fsg_executor.config import HandSettings
+
             from .inprocess_executor import InProcessExecutor
 
-            self.executor = InProcessExecutor(self.world, cell=cell)
+            extra = {} if sigma_k is None else {"hand": HandSettings(sigma_k=sigma_k)}
+            self.executor = InProcessExecutor(self.world, cell=cell, **extra)
 
     def scene(self):
         """Context for direct changes of the world (drops, captures) that must not race the worker."""

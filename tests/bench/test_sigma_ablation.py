@@ -49,3 +49,39 @@ def test_cli_height_sigma_flag_reaches_the_benchmark(monkeypatch, tmp_path):
     assert seen == {"methods": ["fsg", "fsg-sigma-off"], "height_sigma": False}
     assert main(["bench", "grasp", "--model", "fsg", "--out", str(tmp_path)]) == 0
     assert seen["height_sigma"] is True
+
+
+def test_sigma_k_reaches_the_executor_hand_and_the_json(random_models, tmp_path):
+    """`--sigma-k K`: the benchmark's in-process executor worker runs with that hand, and the results'
+    JSON records the hand the trials ran with (read back from the worker's own configuration)."""
+    import json
+
+    data = grasp_bench.run(["fsg"], trials_per_object=1, seed=3, objects=["coin"], out_dir=str(tmp_path),
+                           json_path=str(tmp_path / "k.json"), models_dir=str(random_models), sigma_k=2.0)
+    assert data["hand"]["sigma_k"] == 2.0 and data["hand"]["h_c"] == 0.015
+    assert json.loads((tmp_path / "k.json").read_text())["hand"]["sigma_k"] == 2.0
+    assert data["records"]["FSG"] and all(r["inference_ms"] > 0 for r in data["records"]["FSG"])
+    from fsg_tools.sim_cell import SimCell
+
+    cell = SimCell(sensor="fuzzy", seed=0, models_dir=str(random_models), sigma_k=None)
+    try:  # without the flag the worker keeps its configured hand (sigma ignored by default)
+        assert cell.executor.worker.hand.sigma_k == 0.0
+    finally:
+        cell.close()
+
+
+def test_cli_sigma_k_flag_reaches_the_benchmark_and_a_bad_value_is_refused(monkeypatch, tmp_path, capsys):
+    seen = {}
+
+    def fake_run(methods, *args, sigma_k=None, **kw):
+        seen.update(sigma_k=sigma_k)
+        return {}
+
+    monkeypatch.setattr(grasp_bench, "run", fake_run)
+    assert main(["bench", "grasp", "--model", "fsg", "--sigma-k", "1.5", "--out", str(tmp_path)]) == 0
+    assert seen == {"sigma_k": 1.5}
+    assert main(["bench", "grasp", "--model", "fsg", "--out", str(tmp_path)]) == 0
+    assert seen == {"sigma_k": None}  # the executor's configured value
+    seen.clear()
+    assert main(["bench", "grasp", "--model", "fsg", "--sigma-k", "-1", "--out", str(tmp_path)]) == 2
+    assert "--sigma-k must be a finite number >= 0, got -1.0" in capsys.readouterr().err and not seen

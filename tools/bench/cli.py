@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -33,6 +34,10 @@ def _register_grasp(bs) -> None:
                    help="run on the objects of this YAML / JSON file only (name, mesh, scale, material, "
                         "mass_kg; fsg.sim.user_objects), --trials each, instead of the 24 test objects")
     g.add_argument("--ablations", action="store_true", help="also run the ablations")
+    g.add_argument("--sigma-k", type=float, default=None, metavar="K",
+                   help="the executor hand's sigma_k for every method (fsg.primitives.HandConstants: grasp over "
+                        "h* +- K sigma; default: the executor's configured value, 0 unless FSG_EXECUTOR_HAND__SIGMA_K "
+                        "is set); the results' JSON records the hand under 'hand'")
     g.add_argument("--height-sigma", choices=["on", "off"], default="on",
                    help="off: plans leave out the height's sigma, so the primitive choice ignores the "
                         "uncertainty (labels get ' (sigma off)'; the ablation fsg-sigma-off does it for FSG alone)")
@@ -147,6 +152,10 @@ def _grasp(args) -> int:
     except ValueError as exc:
         print(f"error: --world / --sensor: {exc}", file=sys.stderr)
         return 2
+    sigma_k = getattr(args, "sigma_k", None)
+    if sigma_k is not None and not (math.isfinite(sigma_k) and sigma_k >= 0):
+        print(f"error: --sigma-k must be a finite number >= 0, got {sigma_k}", file=sys.stderr)
+        return 2
     specs = None
     if getattr(args, "objects_file", None):
         from fsg.sim.user_objects import ObjectsFileError, load_objects_file
@@ -167,10 +176,11 @@ def _grasp(args) -> int:
 
         clutter.run(methods, args.clutter, args.rounds, args.seed, args.max_failures, args.out,
                     args.json or str(Path(args.out) / "clutter_bench.json"), args.models, height_sigma=sigma,
-                    sensor=sensor, world=world)
+                    sensor=sensor, world=world, sigma_k=sigma_k)
         return 0
     grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models, specs=specs,
-                    height_sigma=sigma, sensor=sensor, world=world, record_dir=getattr(args, "record", None))
+                    height_sigma=sigma, sensor=sensor, world=world, record_dir=getattr(args, "record", None),
+                    sigma_k=sigma_k)
     return 0
 
 

@@ -84,10 +84,11 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
 
 def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, max_failures: int = 3,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
-        cell_factory=None, height_sigma: bool = True, sensor: str | None = None, world: str = "fixed") -> dict:
+        cell_factory=None, height_sigma: bool = True, sensor: str | None = None, world: str = "fixed",
+        sigma_k: float | None = None) -> dict:
     """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON
-    (height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
-    harder worlds, fsg_tools.bench.grasp_bench.bench_setup)."""
+    (height_sigma=False: no method passes the height's sigma to the executor; sigma_k: the executor
+    hand's, None: as configured; sensor / world: the harder worlds, fsg_tools.bench.grasp_bench.bench_setup)."""
     from fsg.sim.objects import object_library
     from tqdm import tqdm
 
@@ -97,7 +98,7 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
     draws = [world_draw(drop_seed, sensor_used) if world == "random" else None for _, drop_seed in plan]
     results: dict[str, dict] = {}
     method_sensors: dict[str, str] = {}
-    with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used) as cells:
+    with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used, sigma_k) as cells:
         for key in methods:
             m, cell = cells.get(key)
             method_sensors[m.label] = m.sensor
@@ -109,6 +110,7 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
                 done = sum(r["in_basket"] for r in recs)
                 bar.set_postfix(cleared=f"{done}/{objects * len(recs)}")
             results[m.label] = summarise_rounds(recs)
+        hand = cells.hand()
     setup = setup_title(world, sensor_used)
     md = f"## Clutter clearing ({objects} objects per round, {rounds} rounds, {setup})\n\n" \
         + table_clutter(results) + "\n"
@@ -120,7 +122,8 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
     first = next(iter(results.values()))
     data = {"seed": seed, "objects_per_round": objects, "rounds": rounds, "max_failures": max_failures,
             "world": world, "sensor": sensor_used, "method_sensors": method_sensors,
-            "clearance_rate": first["clearance_rate"], "success_rate": first["success_rate"], "methods": results}
+            "clearance_rate": first["clearance_rate"], "success_rate": first["success_rate"], "hand": hand,
+            "methods": results}
     write_json(json_path or out / "clutter_bench.json", data)
     return data
 

@@ -113,17 +113,19 @@ class MethodCells:
     sensor model, made on first use by `factory(sensor)` and shared with the other methods on that
     sensor; all are closed on exit. `factory` defaults to a `SimCell` (fsg_tools.sim_cell; "mix" builds a
     fuzzy one, the draw sets the sensor per trial). height_sigma=False: every method ignores the
-    height's sigma (`without_sigma`); sensor: every method's world sensor (`on_sensor`)."""
+    height's sigma (`without_sigma`); sensor: every method's world sensor (`on_sensor`); sigma_k: the
+    default factory's executor hand `sigma_k` (None: the executor's configured one)."""
 
     def __init__(self, factory=None, seed: int = 0, models_dir: str = "models", height_sigma: bool = True,
-                 sensor: str | None = None):
+                 sensor: str | None = None, sigma_k: float | None = None):
         if factory is None:
             from fsg.sim.scene import SENSORS
 
             from ..sim_cell import SimCell
 
             def factory(sensor):
-                return SimCell(sensor=sensor if sensor in SENSORS else "fuzzy", seed=seed, models_dir=models_dir)
+                return SimCell(sensor=sensor if sensor in SENSORS else "fuzzy", seed=seed, models_dir=models_dir,
+                               sigma_k=sigma_k)
         self.factory = factory
         self.height_sigma = height_sigma
         self.sensor = sensor
@@ -138,6 +140,17 @@ class MethodCells:
         if m.sensor not in self.cells:
             self.cells[m.sensor] = self.factory(m.sensor)
         return m, self.cells[m.sensor]
+
+    def hand(self) -> dict | None:
+        """The primitive constants of the executor hand the trials ran with (m; sigma_k dimensionless),
+        for the results' JSON; None where no cell has an executor."""
+        import dataclasses
+
+        for c in self.cells.values():
+            worker = getattr(getattr(c, "executor", None), "worker", None)
+            if worker is not None:  # the constants its primitive choice uses
+                return dataclasses.asdict(worker.hand)
+        return None
 
     def __enter__(self) -> MethodCells:
         return self
@@ -289,10 +302,12 @@ def contact_sheet(failures: list[dict], path: Path, per_row: int = 4, max_items:
 def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: list[str] | None = None,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
         max_trials: int | None = None, cell_factory=None, specs=None, height_sigma: bool = True,
-        sensor: str | None = None, world: str = "fixed", record_dir: str | None = None) -> dict:
+        sensor: str | None = None, world: str = "fixed", record_dir: str | None = None,
+        sigma_k: float | None = None) -> dict:
     """Run the grasp benchmark for `methods` (keys of METHODS / ABLATIONS) on the same trials;
-    height_sigma=False: no method passes the height's sigma to the executor; sensor / world: the
-    harder worlds of the module docstring (`bench_setup`); record_dir: a recording per trial."""
+    height_sigma=False: no method passes the height's sigma to the executor; sigma_k: the executor
+    hand's sigma_k (None: as configured); sensor / world: the harder worlds of the module docstring
+    (`bench_setup`); record_dir: a recording per trial."""
     from fsg.sim.objects import object_library
     from tqdm import tqdm
 
@@ -310,7 +325,7 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
         from .trial_recording import TrialRecorder
 
         recorder = TrialRecorder(record_dir)
-    with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used) as cells:
+    with MethodCells(cell_factory, seed, models_dir, height_sigma, sensor_used, sigma_k) as cells:
         for key in methods:
             m, cell = cells.get(key)
             method_sensors[m.label] = m.sensor
@@ -329,6 +344,7 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
             failures += [r for r in recs if not r["success"]]
             results[m.label] = summarise(recs)
             records_all[m.label] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in recs]
+        hand = cells.hand()
     setup = setup_title(world, sensor_used)
     models = models_used(records_all)
     md = table_one_markdown(results, world, sensor_used, method_sensors, models)
@@ -340,7 +356,7 @@ def run(methods: list[str], trials_per_object: int = 5, seed: int = 0, objects: 
     data = {"seed": seed, "trials_per_object": trials_per_object, "objects": len({t.shape_id for t in trials}),
             "world": world, "sensor": sensor_used, "method_sensors": method_sensors, "models": models,
             "success_rate": first["success_rate"], "trials": first["trials"], "by_category": first["by_category"],
-            "methods": results, "records": records_all}
+            "hand": hand, "methods": results, "records": records_all}
     write_json(json_path or out / "grasp_bench.json", data)
     if recorder:
         failed = sum(1 for e in recorder.index if not e["success"])
