@@ -18,14 +18,32 @@ from .test_release import _write_cornell
 from .toydata import toy_samples
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
+SOURCES: dict[str, Path] = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_trunk_sources(tmp_path_factory):
+    """The networks composed here: a one-trunk FSG (random weights of the real architecture, exported at
+    test time; the shipped fsg.onnx is itself a composite) and the shipped RGB-D baseline."""
+    from fsg.digest import sha256_file
+    from fsg.model.export import export_random_model
+    from fsg.train.cards import base_card, write_card
+
+    d = tmp_path_factory.mktemp("sources")
+    export_random_model("fsg", d / "fsg.onnx", seed=3)
+    card = base_card("fsg", "random-test")
+    card["onnx_sha256"] = sha256_file(d / "fsg.onnx")
+    write_card(card, d / "fsg.json")
+    SOURCES.update(fsg=d, **{"ggcnn2-rgbd": MODELS})
+    return d
 
 
 def _copy(tmp_path, name, rgb_norm=None, dst=None):
-    """A shipped model under tmp_path, its card's colour normalisation optionally changed (the graph
+    """A one-trunk model under tmp_path, its card's colour normalisation optionally changed (the graph
     is the same, so it is a second network with other input semantics)."""
     dst = tmp_path / (dst or name)
-    shutil.copy(MODELS / f"{name}.onnx", dst.with_suffix(".onnx"))
-    card = json.loads((MODELS / f"{name}.json").read_text())
+    shutil.copy(SOURCES[name] / f"{name}.onnx", dst.with_suffix(".onnx"))
+    card = json.loads((SOURCES[name] / f"{name}.json").read_text())
     if rgb_norm:
         card["input"]["normalisation"]["rgb"] = rgb_norm
     dst.with_suffix(".json").write_text(json.dumps(card))
@@ -33,7 +51,7 @@ def _copy(tmp_path, name, rgb_norm=None, dst=None):
 
 
 @pytest.fixture(scope="module")
-def pair(tmp_path_factory):
+def pair(tmp_path_factory, one_trunk_sources):
     tmp = tmp_path_factory.mktemp("compose")
     grasp = _copy(tmp, "fsg", "standardise", dst="grasp")
     height = _copy(tmp, "fsg", dst="height")
