@@ -6,7 +6,8 @@
 #      test split seed 2 (TEST_SCENES), unless data/train6 and data/test5 already exist (FORCE_DATA=1
 #      regenerates them; the layout world is byte-identical in fsg-sim-5 and 6, hence test5);
 #   2. for fsg, ggcnn2-rgbd, ggcnn2-depth: train (2 threads, bf16 autocast where the CPU has AMX or AVX-512 bf16, else fp32) -> fold DO-Conv ->
-#      ONNX export + parity -> `fsg eval` on the test split -> models/<name>.onnx + models/<name>.json.
+#      ONNX export + parity -> `fsg eval` on the test split -> models/<name>.onnx + models/<name>.json;
+#   3. FSG's second trunk (the glass-erase run) and `fsg compose` of the two into models/fsg.onnx.
 # Env: PY (python), TRAIN_SCENES, TEST_SCENES, EPOCHS (30), MAX_MIN (a safety time cap per model),
 #      FSG_HEIGHT_WEIGHT (the height MSE's weight in FSG's loss).
 set -euo pipefail
@@ -50,10 +51,23 @@ train() {  # name threads minutes lr [extra args]
 # changes float reductions, so a run on another count gives close but not bit-identical weights)
 train fsg 1 "$MAX_MIN" 1e-3 --no-doconv --height-weight "$FSG_HEIGHT_WEIGHT" & train ggcnn2-rgbd 1 "$MAX_MIN" 1e-3; wait
 train ggcnn2-depth 1 "$MAX_MIN" 1e-3
-for name in fsg ggcnn2-rgbd ggcnn2-depth; do
+for name in ggcnn2-rgbd ggcnn2-depth; do
   $PY -m fsg.cli release --model "$name" --train data/train6 --test data/test5 --models models --runs runs/make \
       --skip-train --threads 2 --test-cache runs/cache/test5.pkl
 done
+# FSG ships as two trunks in one ONNX graph (fsg compose; docs/bench/ab_fsg_composite.md): the run above
+# gives the height maps; a second run with glass erased from half the training depth maps (its tall label
+# kept) and the standardised colour input gives the quality, angle and width maps (2 threads, fp32: the
+# shipped grasp trunk was trained so, on a 2-core AVX2 CPU, 13 277 s).
+$PY -m fsg.cli release --model fsg --train data/train6 --test data/test5 --models runs/make/height --runs runs/make \
+    --skip-train --threads 2 --test-cache runs/cache/test5.pkl
+OMP_NUM_THREADS=2 $PY -m fsg.cli train --model fsg --data data/train6 --out runs/make-grasp/fsg --cache runs/cache/train6.pkl \
+    --no-doconv --height-weight "$FSG_HEIGHT_WEIGHT" --lr 1e-3 --lr-schedule cosine --epochs "$EPOCHS" --patience "$EPOCHS" \
+    --threads 2 --glass-erase 0.5 --rgb-norm standardise --autocast fp32 --max-minutes "$((MAX_MIN * 2))" ${RESUME:+--resume}
+$PY -m fsg.cli release --model fsg --train data/train6 --test data/test5 --models runs/make-grasp/models --runs runs/make-grasp \
+    --skip-train --threads 2 --test-cache runs/cache/test5.pkl
+$PY -m fsg.cli compose --grasp runs/make-grasp/models/fsg.onnx --height runs/make/height/fsg.onnx --out models/fsg.onnx \
+    --data data/test5 --test data/test5 --test-cache runs/cache/test5.pkl --threads 2
 $PY -m fsg.train.report models > docs/model-results.md
 # the out-of-distribution suite (fsg.train.ood), generated under data/ood when missing
 $PY -m fsg.cli eval --suite ood --scenes "${OOD_SCENES:-100}" --workers 2 --json docs/bench/ood.json --write-cards \
