@@ -82,8 +82,10 @@ class HandConstants:
       sigma is reported but the choice ignores it. Measured (README Table I, session 5's FSG,
       120 trials): with sigma_k 2 the hand succeeded in 50 %, ignoring sigma in 87 %: the H head's
       sigma (33-84 mm on flat and opaque objects) is wider than its error, so the palm-clearance
-      bound raised the closing height above flat objects. Set it (FSG_EXECUTOR_HAND__SIGMA_K) for a
-      model whose sigma is calibrated.
+      bound raised the closing height above flat objects. Session 16's two-trunk FSG, stereo closed
+      loop: 53 % with sigma_k 2 against 68 % ignoring sigma (`fsg bench grasp --sigma-k 2`;
+      docs/bench/ab_fsg_composite.md). Set it (FSG_EXECUTOR_HAND__SIGMA_K) for a model whose sigma
+      is calibrated.
     finger_reach: how far below an object's top the palm lets the fingertips go. The soft gripper
       (fsg.sim.soft_gripper.SoftGripperParams) has its palm face 100.9 mm above the fingertips
       (8 mm slide + 50 + 40 mm finger links + 3 mm nail, leaning 0.05 rad inwards); 95 mm keeps
