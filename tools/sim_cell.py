@@ -29,11 +29,15 @@ class SimCell:
         self.grasp_client = GraspClient(self.service.url)
         self.executor = None
         if executor:
-            from fsg_executor.config import HandSettings
+            import dataclasses
+
+            from fsg_executor.config import ExecutorConfig
 
             from .inprocess_executor import InProcessExecutor
 
-            extra = {} if sigma_k is None else {"hand": HandSettings(sigma_k=sigma_k)}
+            # the configured hand (FSG_EXECUTOR_HAND__*) with only its sigma_k replaced
+            extra = {} if sigma_k is None else {
+                "hand": dataclasses.replace(ExecutorConfig(cell=cell).hand, sigma_k=sigma_k)}
             self.executor = InProcessExecutor(self.world, cell=cell, **extra)
 
     def scene(self):

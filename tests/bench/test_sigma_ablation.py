@@ -51,21 +51,23 @@ def test_cli_height_sigma_flag_reaches_the_benchmark(monkeypatch, tmp_path):
     assert seen["height_sigma"] is True
 
 
-def test_sigma_k_reaches_the_executor_hand_and_the_json(random_models, tmp_path):
-    """`--sigma-k K`: the benchmark's in-process executor worker runs with that hand, and the results'
-    JSON records the hand the trials ran with (read back from the worker's own configuration)."""
+def test_sigma_k_reaches_the_executor_hand_and_the_json(random_models, tmp_path, monkeypatch):
+    """`--sigma-k K`: the benchmark's in-process executor worker runs with that hand (the rest of the
+    configured hand kept), and the results' JSON records the hand the trials ran with (read back from
+    the worker's own configuration)."""
     import json
 
+    monkeypatch.setenv("FSG_EXECUTOR_HAND__Z1", "-0.003")  # an operator's hand setting survives the flag
     data = grasp_bench.run(["fsg"], trials_per_object=1, seed=3, objects=["coin"], out_dir=str(tmp_path),
                            json_path=str(tmp_path / "k.json"), models_dir=str(random_models), sigma_k=2.0)
-    assert data["hand"]["sigma_k"] == 2.0 and data["hand"]["h_c"] == 0.015
+    assert data["hand"]["sigma_k"] == 2.0 and data["hand"]["h_c"] == 0.015 and data["hand"]["z1"] == -0.003
     assert json.loads((tmp_path / "k.json").read_text())["hand"]["sigma_k"] == 2.0
     assert data["records"]["FSG"] and all(r["inference_ms"] > 0 for r in data["records"]["FSG"])
     from fsg_tools.sim_cell import SimCell
 
     cell = SimCell(sensor="fuzzy", seed=0, models_dir=str(random_models), sigma_k=None)
     try:  # without the flag the worker keeps its configured hand (sigma ignored by default)
-        assert cell.executor.worker.hand.sigma_k == 0.0
+        assert cell.executor.worker.hand.sigma_k == 0.0 and cell.executor.worker.hand.z1 == -0.003
     finally:
         cell.close()
 
