@@ -210,29 +210,29 @@ def _compose(args) -> int:
         print(f"fsg compose: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {args.out} and its card ({card['onnx_sha256'][:12]})")
-    if args.data:
-        from fsg.view import card_resolution
+    if not (args.data or args.test):
+        return 0
+    from fsg.view import card_resolution
 
+    from .cards import write_card
+
+    resolution = card_resolution(card["input"])
+    if args.data:
         from .datasets import load_samples
 
-        samples = load_samples(args.data, limit=args.parity_scenes, progress=False,
-                               resolution_m=card_resolution(card["input"]))
+        samples = load_samples(args.data, limit=args.parity_scenes, progress=False, resolution_m=resolution)
         worst = composite_parity(args.out, args.grasp, args.height, [(s.rgb, s.depth) for s in samples])
         card["parity_max_abs"] = {"sources_real": worst}
-        Path(args.out).with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
         print(f"parity against the two sources on {len(samples)} scenes: max |diff| {worst:.2e}")
     if args.test:
-        from fsg.view import card_resolution
-
         from .datasets import load_samples_cached
         from .evaluate import format_table
         from .release import score_card
 
-        samples = load_samples_cached(args.test, "auto", None, args.test_cache,
-                                      resolution_m=card_resolution(card["input"]))
+        samples = load_samples_cached(args.test, "auto", None, args.test_cache, resolution_m=resolution)
         metrics = score_card(args.out, card, samples, args.threads)
-        Path(args.out).with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
         print(format_table(card.get("name", "fsg"), metrics))
+    write_card(card, Path(args.out).with_suffix(".json"))  # once, with what the checks added
     return 0
 
 

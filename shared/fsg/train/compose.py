@@ -20,12 +20,13 @@ way round cannot be undone, and is refused. Needs onnx, not torch.
 from __future__ import annotations
 
 import copy
-import json
 from pathlib import Path
 
 import numpy as np
 
 from fsg.digest import sha256_file
+
+from .cards import write_card
 
 GRASP_OUTPUTS = ("quality", "cos2", "sin2", "width")
 HEIGHT_OUTPUTS = ("height", "height_logvar")
@@ -146,7 +147,7 @@ def compose(grasp_path: str | Path, height_path: str | Path, out_path: str | Pat
     out.parent.mkdir(parents=True, exist_ok=True)
     onnx.save(model, str(out))
     card = _card(hcard, gcard, Path(grasp_path), Path(height_path), out, command)
-    out.with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
+    write_card(card, out.with_suffix(".json"))
     return card
 
 
