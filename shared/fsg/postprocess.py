@@ -10,6 +10,14 @@ on the 24 unseen test objects the median distance of the top grasp from the obje
 fell from 0.75 to 0.09 object radii (plateau_rel 0.3 vs a strict 1 % local-maximum rule). Angle =
 0.5 * atan2(sin 2theta, cos 2theta) (fsg.geometry's angle convention), width = W * width_scale_px, height
 h* = H * height_scale_m (metres above the table), each read around the grasp centre.
+
+Opening limit (`max_opening_m`, card postprocess; None: off): the labels teach openings up to the
+soft hand's widest usable one (fsg.sim.labels.LabelConfig.max_open_m, 95 mm at the object's
+depth), so a wider width is the network's extrapolation, not a grasp the hand was taught. On a
+metric view (fsg.view) `limit_openings` caps each grasp's width at that opening, converted to view
+pixels at the grasp's top (ground resolution, magnified by d / (d - h) for a top h above a table
+d away). Session 17: FSG answered the held-out cups 1.22x the labelled opening (median; RGB-D
+GG-CNN2 0.98x), up to 129 mm.
 """
 
 from __future__ import annotations
@@ -33,7 +41,7 @@ from .view import NetworkView
 HEIGHT_SIGMA_ENCODING = "logvar_normalised"
 DEFAULT_OUTPUT_SPEC = {"width_scale_px": 150.0, "height_scale_m": 0.2, "height_sigma": HEIGHT_SIGMA_ENCODING}
 DEFAULT_POSTPROCESS = {"gaussian_sigma_px": 2.0, "min_distance_px": 10, "threshold": 0.05,
-                       "plateau_rel": 0.3, "maxima_window_px": 41}
+                       "plateau_rel": 0.3, "maxima_window_px": 41, "max_opening_m": 0.095}
 
 
 @dataclass
@@ -176,6 +184,32 @@ def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = No
     return out
 
 
+def opening_limit_px(max_opening_m: float, resolution_m: float, table_distance_m: float, top_height_m: float) -> float:
+    """The widest opening (m) in metric-view pixels at a top `top_height_m` (m, clipped to
+    [0, table_distance_m / 2]) above a table `table_distance_m` (m) from the camera."""
+    d = float(table_distance_m)
+    h = min(max(float(top_height_m), 0.0), 0.5 * d) if math.isfinite(top_height_m) else 0.0
+    return max_opening_m / resolution_m * (d / (d - h) if d > 0 else 1.0)
+
+
+def limit_openings(grasps: list[CropGrasp], postprocess: dict | None, resolution_m: float | None,
+                   table_distance_m: float, heights_m: list[float]) -> list[CropGrasp]:
+    """`grasps` with each width capped at the opening limit (module docstring) at its top
+    `heights_m[i]` (m above the table; NaN: the table). Unchanged without a metric view
+    (resolution_m None), without a limit, or with an unknown table distance."""
+    limit = {**DEFAULT_POSTPROCESS, **(postprocess or {})}.get("max_opening_m")
+    if limit is None or resolution_m is None or not (math.isfinite(table_distance_m) and table_distance_m > 0):
+        return grasps
+    out = []
+    for cg, h in zip(grasps, heights_m, strict=True):
+        cap = opening_limit_px(float(limit), resolution_m, table_distance_m, h)
+        g = cg.grasp
+        if g.width > cap:
+            cg = CropGrasp(PixelGrasp(g.x, g.y, g.angle, cap, g.quality, g.length), cg.h_pred, cg.h_sigma)
+        out.append(cg)
+    return out
+
+
 @dataclass
 class RankedGrasp:
     """One grasp of the answer, in the full image: see schemas.GraspOut for the wire form.
@@ -212,12 +246,14 @@ def rank_grasps(maps: GraspMaps, view: NetworkView, depth_view: np.ndarray, plan
     for rank, cg in enumerate(detect_grasps(maps, top_k, postprocess), start=1):
         g = cg.grasp
         z = _median(_window(depth_view, int(g.x), int(g.y), 1))
-        full = view.grasp_to_source(g, z) if z > 0 else view.grasp_to_source(g, view.camera_height_m)
-        d_t = float(plane.depth_at(view.source, full.x, full.y))
         h_meas = float(plane.height_of(vcam_source.pixel_to_world(g.x, g.y, z))) if z > 0 else float("nan")
         h_pred = cg.h_pred if math.isfinite(cg.h_pred) else h_meas
         if not math.isfinite(h_pred):
             h_pred = 0.0
+        (cg,) = limit_openings([cg], postprocess, view.resolution_m, view.camera_height_m, [h_pred])
+        g = cg.grasp
+        full = view.grasp_to_source(g, z) if z > 0 else view.grasp_to_source(g, view.camera_height_m)
+        d_t = float(plane.depth_at(view.source, full.x, full.y))
         h_sigma = float(getattr(cg, "h_sigma", float("nan")))
         sigma = h_sigma if (use_sigma and math.isfinite(h_sigma)) else None
         choice = select_primitive(h_pred, h_meas if math.isfinite(h_meas) else None, hand, z_rule,

@@ -214,3 +214,47 @@ def test_noisy_plateau_gives_its_centre_not_a_rim_peak():
     z = np.zeros_like(q)
     g = detect_grasps(GraspMaps(q, z, z + 30, None, z + 1, z), top_k=1)[0].grasp
     assert abs(g.x - 100) < 4 and abs(g.y - 90) < 4
+
+
+def test_opening_limit_in_view_pixels_grows_with_the_top_height():
+    from fsg.postprocess import opening_limit_px
+
+    assert opening_limit_px(0.095, 0.0014, 1.0, 0.0) == pytest.approx(0.095 / 0.0014)
+    assert opening_limit_px(0.095, 0.0014, 1.0, 0.1) == pytest.approx(0.095 / 0.0014 / 0.9)  # nearer the camera
+    assert opening_limit_px(0.095, 0.0014, 1.0, -0.01) == opening_limit_px(0.095, 0.0014, 1.0, float("nan")) \
+        == opening_limit_px(0.095, 0.0014, 1.0, 0.0)  # below the table or unknown: the table
+    assert opening_limit_px(0.095, 0.0014, 0.6, 5.0) == pytest.approx(0.095 / 0.0014 * 2)  # top clipped at d / 2
+
+
+def test_limit_openings_caps_only_wider_grasps_and_only_on_a_metric_view():
+    from fsg.geometry import PixelGrasp
+    from fsg.postprocess import CropGrasp, limit_openings
+
+    wide, narrow = (CropGrasp(PixelGrasp(10, 20, 0.3, w, 0.9), 0.0) for w in (120.0, 40.0))
+    capped, kept = limit_openings([wide, narrow], None, 0.0014, 1.0, [0.0, 0.0])
+    assert capped.grasp.width == pytest.approx(0.095 / 0.0014)
+    assert (capped.grasp.x, capped.grasp.y, capped.grasp.quality) == (10, 20, 0.9)
+    assert capped.grasp.angle == pytest.approx(0.3)
+    assert kept == narrow
+    assert limit_openings([wide], None, None, 1.0, [0.0]) == [wide]  # a plain crop: no metric scale
+    assert limit_openings([wide], {"max_opening_m": None}, 0.0014, 1.0, [0.0]) == [wide]  # the card turns it off
+    (smaller,) = limit_openings([wide], {"max_opening_m": 0.05}, 0.0014, 1.0, [0.0])
+    assert smaller.grasp.width == pytest.approx(0.05 / 0.0014)
+
+
+def test_ranked_grasp_never_opens_wider_than_the_taught_opening_in_the_world():
+    """A network answering a 140 px (196 mm on the table) opening over a 60 mm top: the answer's
+    world width is the labels' widest opening, 95 mm, at that top; a 45 px one is unchanged."""
+    from fsg.view import network_view
+
+    plane = TablePlane((0, 0, -1), 1.0)
+    view = network_view(D435_640x480, plane, 300, 0.0014)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 1.0
+    for width_px, want_m in ((140.0, 0.095), (45.0, 45.0 * 0.0014 * 0.94)):
+        maps = _maps_with_peak(150, 150, math.radians(20), width_px, 0.06)
+        depth = np.full((300, 300), 1.0, np.float32)
+        depth[140:161, 140:161] = 0.94
+        (g,) = rank_grasps(maps, view, depth, plane, T, top_k=1)
+        assert g.world.width == pytest.approx(want_m, rel=0.02)

@@ -159,3 +159,21 @@ def test_no_height_fit_over_labels_that_barely_spread():
     results = [evaluate_scene(outputs_for(gt, 0.03 - h), sample_for(gt, h, "flat"), CARD) for h in (0.001, 0.003, 0.005)]
     m = summarise(results)
     assert "height_slope" not in m and m["height_bias_mm"] == pytest.approx(30 - 2 * 3, abs=0.3)
+
+
+def test_a_wider_opening_than_the_labels_teach_is_scored_at_the_taught_opening():
+    """The service's opening limit (fsg.postprocess.limit_openings) holds in fsg eval too: a 150 px
+    answer over a 60 px label fails the IoU unlimited and matches once capped at 95 mm (68 px on
+    this 1.4 mm/px view's table, a little more at the 40 mm top)."""
+    from fsg.geometry import CameraIntrinsics
+
+    metric = {**CARD, "input": {**CARD["input"], "ground_resolution_m": 0.0014}}
+    gt = GraspRectangle.from_grasp(150, 150, 0.3, 60, 30)
+    view_k = CameraIntrinsics(1 / 0.0014, 1 / 0.0014, 149.5, 149.5, 300, 300)
+    sample = GraspSample(None, np.ones((300, 300), np.float32), [gt], [0.04], [("opaque",)], [0], None, "cup",
+                         view_k)
+    outs = outputs_for(GraspRectangle.from_grasp(150, 150, 0.3, 150, 75), 0.04)
+    assert evaluate_scene(outs, sample, metric).top1
+    off = {**metric, "postprocess": {**CARD["postprocess"], "max_opening_m": None}}
+    assert not evaluate_scene(outs, sample, off).top1
+    assert not evaluate_scene(outs, sample, CARD).top1  # a plain crop (no resolution): no limit

@@ -39,8 +39,9 @@ import numpy as np
 from fsg.geometry import D435_640x480, GeometryError, grasp_match, measured_height
 from fsg.height_fusion import fuse_height
 from fsg.ort_session import card_bf16_parity, make_session
-from fsg.postprocess import decode_outputs, detect_grasps
+from fsg.postprocess import decode_outputs, detect_grasps, limit_openings
 from fsg.preprocess import PreprocessError, ensure_plane, normalise_input
+from fsg.view import card_resolution
 
 from .datasets import CROP_X0, CROP_Y0, GraspSample
 
@@ -86,6 +87,7 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
     """Score one scene from raw network outputs (the hand-built test feeds outputs directly)."""
     maps = decode_outputs(outputs, card.get("output"))
     grasps = detect_grasps(maps, top_k=top_k, postprocess=card.get("postprocess"))
+    grasps = _limited(grasps, sample, card)
     truths = sample.rects
     top1 = bool(truths) and any(grasp_match(grasps[0].grasp, t) for t in truths)
     top5 = bool(truths) and any(grasp_match(g.grasp, t) for g in grasps[:top_k] for t in truths)
@@ -109,6 +111,22 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
             if math.isfinite(h):
                 fused_err = abs(fuse_height(h, best.h_sigma, h_meas).height_m - h_gt)
     return SceneResult(sample.scene_id, top1, top5, err, cats, fused_err, h, h_gt)
+
+
+def _limited(grasps: list, sample: GraspSample, card: dict) -> list:
+    """`grasps` through the service's opening limit (fsg.postprocess.limit_openings): each top is
+    h* or, without a height head, the measured height; the table distance is the view depth's
+    RANSAC plane's (a metric view looks along the table normal)."""
+    res = card_resolution(card.get("input"))
+    if res is None or sample.intrinsics is None:
+        return grasps
+    try:
+        plane = ensure_plane(sample.depth, sample.intrinsics, None)
+    except (PreprocessError, GeometryError):
+        return grasps
+    heights = [g.h_pred if math.isfinite(g.h_pred) else
+               measured_height(sample.depth, sample.intrinsics, plane, g.grasp.x, g.grasp.y) for g in grasps]
+    return limit_openings(grasps, card.get("postprocess"), res, plane.d, heights)
 
 
 #: The least spread of label heights (m) a height fit is made over: over a narrower one (a class of
