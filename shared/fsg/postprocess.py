@@ -230,6 +230,17 @@ class RankedGrasp:
     h_sigma: float = float("nan")  # predicted spread of h* (m, 1 sigma), NaN without one
 
 
+def _geometry_depth(z: float, view: NetworkView) -> float:
+    """The view depth (m) a grasp's pose and opening are taken at: the reading z, but never beyond
+    the table on a metric view (its table lies at camera_height_m along the view axis). A reading
+    behind the table is a sensor artefact (refraction through glass: 0.4 m below it on the fuzzy
+    sensor), and at its depth the grasp's opening and its offset from the optical axis grow with
+    it (session 17: a 67 px opening became 153 mm). No reading (z <= 0): the table."""
+    if not z > 0:
+        return view.camera_height_m
+    return min(z, view.camera_height_m) if not view.is_crop else z
+
+
 def rank_grasps(maps: GraspMaps, view: NetworkView, depth_view: np.ndarray, plane: TablePlane,
                 T_world_camera: np.ndarray | None = None, hand: HandConstants = HandConstants(), top_k: int = 5,
                 postprocess: dict | None = None, z_rule: str = "paper", use_sigma: bool = True) -> list[RankedGrasp]:
@@ -252,12 +263,13 @@ def rank_grasps(maps: GraspMaps, view: NetworkView, depth_view: np.ndarray, plan
             h_pred = 0.0
         (cg,) = limit_openings([cg], postprocess, view.resolution_m, view.camera_height_m, [h_pred])
         g = cg.grasp
-        full = view.grasp_to_source(g, z) if z > 0 else view.grasp_to_source(g, view.camera_height_m)
+        z_geo = _geometry_depth(z, view)
+        full = view.grasp_to_source(g, z_geo)
         d_t = float(plane.depth_at(view.source, full.x, full.y))
         h_sigma = float(getattr(cg, "h_sigma", float("nan")))
         sigma = h_sigma if (use_sigma and math.isfinite(h_sigma)) else None
         choice = select_primitive(h_pred, h_meas if math.isfinite(h_meas) else None, hand, z_rule,
                                   **({"h_sigma": sigma} if sigma is not None else {}))
-        world = pixel_grasp_to_world(g, z, vcam) if (T_world_camera is not None and z > 0) else None
+        world = pixel_grasp_to_world(g, z_geo, vcam) if (T_world_camera is not None and z > 0) else None
         results.append(RankedGrasp(rank, full, h_pred, h_meas, z, d_t, choice, world, h_sigma))
     return results

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import reference_pipeline as ref
+import reference_session17 as ref17
 from fsg.geometry import CameraIntrinsics, TablePlane, fit_table_plane
 from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
 from fsg.preprocess import (
@@ -233,8 +234,8 @@ def test_ranked_grasps_are_the_old_ones_on_real_network_maps(network_maps):
             for T in (fr["T"], None):
                 _maps_equal(rank_grasps(maps, view, filled, fr["fitted"], T, top_k=top_k,
                                         postprocess=card["postprocess"]),
-                            ref.rank_grasps(maps, view, filled, fr["fitted"], T, top_k=top_k,
-                                            postprocess=card["postprocess"]))
+                            ref17.rank_grasps(maps, view, filled, fr["fitted"], T, top_k=top_k,
+                                              postprocess=card["postprocess"]))
 
 
 def test_ranked_grasps_are_the_old_ones_on_awkward_maps():

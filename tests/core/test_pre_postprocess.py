@@ -258,3 +258,10 @@ def test_ranked_grasp_never_opens_wider_than_the_taught_opening_in_the_world():
         depth[140:161, 140:161] = 0.94
         (g,) = rank_grasps(maps, view, depth, plane, T, top_k=1)
         assert g.world.width == pytest.approx(want_m, rel=0.02)
+
+
+def test_the_opening_limit_is_the_labels_widest_opening():
+    from fsg.postprocess import DEFAULT_POSTPROCESS
+    from fsg.sim.labels import LabelConfig
+
+    assert DEFAULT_POSTPROCESS["max_opening_m"] == LabelConfig().max_open_m

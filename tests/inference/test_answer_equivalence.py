@@ -7,7 +7,6 @@ without a camera pose, and a stream (temporal filter and the stream's cached tab
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from .helpers import SHIPPED, files_for, png_depth, png_rgb
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
 import reference_pipeline as ref  # noqa: E402
+import reference_session17 as ref17  # noqa: E402
 
 pytest.importorskip("pybullet")
 
@@ -92,30 +92,10 @@ def _old_answer(frame: dict, sess, card: dict, top_k: int, temporal=None, plane=
     names = [o.name for o in sess.get_outputs()]
     outs = {n: o[0, 0] for n, o in zip(names, sess.run(names, {"input": x[None]}), strict=True)}
     T = np.asarray(cam["T_world_camera"], np.float64) if pose else None
-    ranked = _with_opening_limit(view, lambda: ref.rank_grasps(
-        decode_outputs(outs, card["output"]), view, filled, plane, T, top_k=top_k, postprocess=card["postprocess"]))
+    ranked = ref17.rank_grasps(decode_outputs(outs, card["output"]), view, filled, plane, T, top_k=top_k,
+                               postprocess=card["postprocess"])  # with session 17's two changes
     return {"grasps": [g.model_dump(mode="json") for g in map(grasp_out, ranked)],
             "table_depth_m": ranked[0].table_depth_m}, plane
-
-
-def _with_opening_limit(view, call):
-    """`call()` with the frozen reference's grasps passed through fsg.postprocess.limit_openings, the
-    opening limit of session 17 that is newer than the reference, as rank_grasps applies it (every
-    grasp of the shipped FSG has its h*, which is the top the limit is converted at)."""
-    from fsg.postprocess import limit_openings
-
-    old_detect = ref.detect_grasps
-
-    def detect(maps, top_k=5, postprocess=None):
-        grasps = old_detect(maps, top_k, postprocess)
-        assert all(math.isfinite(g.h_pred) for g in grasps)
-        return limit_openings(grasps, postprocess, view.resolution_m, view.camera_height_m, [g.h_pred for g in grasps])
-
-    ref.detect_grasps = detect
-    try:
-        return call()
-    finally:
-        ref.detect_grasps = old_detect
 
 
 def _post(client, frame, top_k=5, pose=True, stream=None) -> dict:

@@ -119,6 +119,7 @@ def write_json(results: dict, path: str | Path) -> None:
 
 def write_cards(results: dict, model_paths: list[str | Path], scenes: int) -> list[Path]:
     """Store each model's suite metrics in its card (models/<name>.json, key "metrics_ood")."""
+    from .cards import write_card
     from .evaluate import load_card
 
     written = []
@@ -131,6 +132,5 @@ def write_cards(results: dict, model_paths: list[str | Path], scenes: int) -> li
         if per is None:
             continue
         card["metrics_ood"] = {"scenes_per_suite": scenes, "suites": {k: OOD_SUITES[k] for k in per}, **per}
-        card_path.write_text(json.dumps(card, indent=1) + "\n")
-        written.append(card_path)
+        written.append(write_card(card, card_path))
     return written
