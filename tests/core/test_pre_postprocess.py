@@ -265,3 +265,29 @@ def test_the_opening_limit_is_the_labels_widest_opening():
     from fsg.sim.labels import LabelConfig
 
     assert DEFAULT_POSTPROCESS["max_opening_m"] == LabelConfig().max_open_m
+
+
+def test_a_reading_behind_the_table_gives_the_pose_and_opening_at_the_table():
+    """A mirror image 0.4 m under a 1.0 m table at a grasp 100 px off the view's centre: the grasp's
+    world pose and opening are the table's (the same as for a reading on the table), while h_m and
+    I_d keep the reading."""
+    from fsg.view import network_view
+
+    plane = TablePlane((0, 0, -1), 1.0)
+    view = network_view(D435_640x480, plane, 300, 0.0014)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 1.0
+    maps = _maps_with_peak(250, 150, math.radians(20), 40.0, 0.0)
+    worlds = {}
+    for name, z in (("table", 1.0), ("behind", 1.4)):
+        depth = np.full((300, 300), 1.0, np.float32)
+        depth[140:161, 240:261] = z
+        (g,) = rank_grasps(maps, view, depth, plane, T, top_k=1)
+        worlds[name] = g
+    table, behind = worlds["table"], worlds["behind"]
+    assert behind.depth_m == pytest.approx(1.4) and behind.h_meas == pytest.approx(-0.4, abs=1e-3)
+    assert behind.world.width == pytest.approx(table.world.width) == pytest.approx(40 * 0.0014, rel=1e-3)
+    assert (behind.world.x, behind.world.y) == pytest.approx((table.world.x, table.world.y), abs=1e-9)
+    assert behind.world.z == pytest.approx(0.0, abs=1e-6)
+    assert (behind.grasp.x, behind.grasp.y) == pytest.approx((table.grasp.x, table.grasp.y), abs=1e-9)
