@@ -72,12 +72,13 @@ def load_card(model_path: str | Path, card_path: str | Path | None = None) -> di
 
 
 def measured_height_in_crop(depth: np.ndarray, x: float, y: float, crop_x0: int = CROP_X0,
-                            crop_y0: int = CROP_Y0, intrinsics=None) -> float:
-    """h_m (metres) at view pixel (x, y): RANSAC table plane of the view's depth, with the view's
-    intrinsics (default: the D435 crop at crop_x0, crop_y0)."""
+                            crop_y0: int = CROP_Y0, intrinsics=None, plane=None) -> float:
+    """h_m (metres) at view pixel (x, y): RANSAC table plane of the view's depth (or `plane`, that
+    plane already fitted with the same intrinsics), with the view's intrinsics (default: the D435
+    crop at crop_x0, crop_y0)."""
     intr = intrinsics or D435_640x480.cropped(crop_x0, crop_y0, depth.shape[1], depth.shape[0])
     try:
-        plane = ensure_plane(depth, intr, None)
+        plane = ensure_plane(depth, intr, plane)
         return measured_height(depth, intr, plane, x, y)
     except (PreprocessError, GeometryError):
         return float("nan")
@@ -87,7 +88,7 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
     """Score one scene from raw network outputs (the hand-built test feeds outputs directly)."""
     maps = decode_outputs(outputs, card.get("output"))
     grasps = detect_grasps(maps, top_k=top_k, postprocess=card.get("postprocess"))
-    grasps = _limited(grasps, sample, card)
+    grasps, plane = _limited(grasps, sample, card)
     truths = sample.rects
     top1 = bool(truths) and any(grasp_match(grasps[0].grasp, t) for t in truths)
     top5 = bool(truths) and any(grasp_match(g.grasp, t) for g in grasps[:top_k] for t in truths)
@@ -105,7 +106,8 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
             cats = tuple(sorted({c for cs in sample.categories for c in cs}))
         if sample.heights_m is not None:
             h_gt = float(sample.heights_m[j])
-            h_meas = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y, intrinsics=sample.intrinsics)
+            h_meas = measured_height_in_crop(sample.depth, best.grasp.x, best.grasp.y, intrinsics=sample.intrinsics,
+                                             plane=plane)
             h = best.h_pred if math.isfinite(best.h_pred) else h_meas
             err = abs(h - h_gt) if math.isfinite(h) else float("nan")
             if math.isfinite(h):
@@ -113,20 +115,22 @@ def evaluate_scene(outputs: dict[str, np.ndarray], sample: GraspSample, card: di
     return SceneResult(sample.scene_id, top1, top5, err, cats, fused_err, h, h_gt)
 
 
-def _limited(grasps: list, sample: GraspSample, card: dict) -> list:
-    """`grasps` through the service's opening limit (fsg.postprocess.limit_openings): each top is
-    h* or, without a height head, the measured height; the table distance is the view depth's
-    RANSAC plane's (a metric view looks along the table normal)."""
+def _limited(grasps: list, sample: GraspSample, card: dict) -> tuple[list, object]:
+    """(`grasps` through the service's opening limit (fsg.postprocess.limit_openings), the view
+    depth's RANSAC table plane with the sample's intrinsics or None where none was fitted): each top
+    is h* or, without a height head, the measured height; the table distance is the plane's (a
+    metric view looks along the table normal). The plane is returned for the scene's h_m, so a
+    scene is fitted once (the fit is seeded: the same plane either way)."""
     res = card_resolution(card.get("input"))
     if res is None or sample.intrinsics is None:
-        return grasps
+        return grasps, None
     try:
         plane = ensure_plane(sample.depth, sample.intrinsics, None)
     except (PreprocessError, GeometryError):
-        return grasps
+        return grasps, None
     heights = [g.h_pred if math.isfinite(g.h_pred) else
                measured_height(sample.depth, sample.intrinsics, plane, g.grasp.x, g.grasp.y) for g in grasps]
-    return limit_openings(grasps, card.get("postprocess"), res, plane.d, heights)
+    return limit_openings(grasps, card.get("postprocess"), res, plane.d, heights), plane
 
 
 #: The least spread of label heights (m) a height fit is made over: over a narrower one (a class of
