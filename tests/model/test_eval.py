@@ -177,3 +177,46 @@ def test_a_wider_opening_than_the_labels_teach_is_scored_at_the_taught_opening()
     off = {**metric, "postprocess": {**CARD["postprocess"], "max_opening_m": None}}
     assert not evaluate_scene(outs, sample, off).top1
     assert not evaluate_scene(outs, sample, CARD).top1  # a plain crop (no resolution): no limit
+
+
+def test_summarise_by_scores_each_group_apart():
+    """Two groups with known accuracies, and a scene whose label is missing counts under "?"."""
+    from fsg.train.evaluate import summarise_by
+
+    gt = GraspRectangle.from_grasp(150, 150, 0.3, 60, 30)
+    far = GraspRectangle.from_grasp(60, 60, 0.3, 60, 30)
+    results = []
+    for i, pred in enumerate([gt, gt, far, gt, far]):
+        s = sample_for(gt, 0.04, "transparent")
+        s.scene_id = f"test{i}"
+        results.append(evaluate_scene(outputs_for(pred, 0.04), s, CARD))
+    groups = summarise_by(results, {"test0": "stereo", "test1": "fuzzy", "test2": "stereo", "test3": "fuzzy"})
+    assert sorted(groups) == ["?", "fuzzy", "stereo"]
+    assert groups["fuzzy"]["grasp_accuracy"] == pytest.approx(1.0) and groups["fuzzy"]["scenes"] == 2
+    assert groups["stereo"]["grasp_accuracy"] == pytest.approx(0.5)
+    assert groups["?"]["scenes"] == 1 and groups["?"]["grasp_accuracy"] == pytest.approx(0.0)
+    assert groups["stereo"]["per_class"]["transparent"]["scenes"] == 2
+
+
+def test_the_training_split_comes_from_the_card_of_a_run_or_of_a_composite():
+    import json
+    from pathlib import Path
+
+    from fsg.train.evaluate import card_training_split
+    from fsg.train.samples import split_indices
+    from fsg.train.trainer import split_indices as trainer_split
+
+    repo = Path(__file__).resolve().parents[2]
+    composite = json.loads((repo / "models" / "fsg.json").read_text())
+    assert "composition" in composite["training"]
+    split = card_training_split(composite)  # the grasp network's run
+    hp = composite["training"]["composition"]["grasp"]["training"]["hyperparameters"]
+    assert split == {"train_dir": "data/train6", "val_fraction": hp["val_fraction"], "seed": hp["seed"]}
+    plain = json.loads((repo / "models" / "ggcnn2-rgbd.json").read_text())
+    assert card_training_split(plain)["val_fraction"] == plain["training"]["hyperparameters"]["val_fraction"]
+    with pytest.raises(ValueError, match="records no training run"):
+        card_training_split({"input": {}, "training": {}})
+    # the trainer holds out exactly the scenes `fsg eval --part val` scores
+    tr, va = split_indices(1800, 0.1, 0)
+    assert len(va) == 180 and len(tr) == 1620 and not set(tr) & set(va)
+    np.testing.assert_array_equal(trainer_split(1800, 0.1, 0)[1], va)

@@ -103,6 +103,33 @@ def iter_scenes(path):
     yield from SyntheticDataset(path)
 
 
+#: Scene draw fields `scene_draw_labels` reads (fsg.sim.randomise.WorldDraw): categorical ones.
+DRAW_LABEL_FIELDS = ("sensor", "camera", "table", "table_pattern")
+
+
+def scene_draw_labels(path, field: str) -> dict[str, str]:
+    """{scene id ("<split><scene_index>", as the training samples name them): the scene's value of
+    draw `field` (DRAW_LABEL_FIELDS)} for every scene of a dataset directory, read from the shards'
+    draws without their images. A scene without a recorded draw (the layout's own world) has the
+    layout's value (WorldDraw's default; its sensor is the manifest's); None reads "none"."""
+    from .randomise import WorldDraw
+
+    if field not in DRAW_LABEL_FIELDS:
+        raise ValueError(f"draw field must be one of {', '.join(DRAW_LABEL_FIELDS)}, got {field!r}")
+    ds = SyntheticDataset(path)
+    split = str(ds.manifest.get("split", ""))
+    layout = WorldDraw(sensor=str(ds.manifest.get("sensor", "fuzzy"))).to_dict()
+    out: dict[str, str] = {}
+    for shard in ds.shards:
+        with np.load(shard) as z:
+            index = [int(i) for i in z["scene_index"]]
+            draws = json.loads(str(z["draws_json"])) if "draws_json" in z.files else [None] * len(index)
+        for i, d in zip(index, draws):
+            value = (d or layout).get(field)
+            out[f"{split}{i}"] = "none" if value is None else str(value)
+    return out
+
+
 def scene_camera(scene: dict):
     """The scene's recorded camera: PinholeCamera(intrinsics, T_world_camera)."""
     from ..geometry import CameraIntrinsics, PinholeCamera

@@ -104,8 +104,35 @@ def _eval(args) -> int:
     from fsg.view import card_resolution
 
     card = load_card(args.model, args.card)
+    if args.part != "all" and args.limit is not None:
+        print("error: --part rebuilds the training run's split of the whole dataset: drop --limit", file=sys.stderr)
+        return 2
+    labels = None
+    if args.by:
+        from fsg.sim.dataset_reader import scene_draw_labels
+
+        try:
+            labels = scene_draw_labels(args.data, args.by)
+        except Exception as e:  # not a generated dataset (Cornell, Jacquard) or unreadable shards
+            print(f"error: --by {args.by}: {e}", file=sys.stderr)
+            return 2
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache,
                                   resolution_m=card_resolution(card.get("input")))
+    if args.part != "all":
+        from .evaluate import card_training_split
+        from .samples import split_indices
+
+        try:
+            split = card_training_split(card)
+        except ValueError as e:
+            print(f"error: --part: {e}", file=sys.stderr)
+            return 2
+        if split["train_dir"] and Path(split["train_dir"]).name != Path(args.data).name:
+            print(f"note: --part: the card's run trained on {split['train_dir']}, not {args.data}", file=sys.stderr)
+        tr, va = split_indices(len(samples), split["val_fraction"], split["seed"])
+        samples = [samples[i] for i in (tr if args.part == "train" else va)]
+        print(f"--part {args.part}: {len(samples)} scenes (validation fraction {split['val_fraction']}, "
+              f"seed {split['seed']})")
     if args.erase_glass:
         samples = erase_glass_samples(samples)
     scenes = []
@@ -115,6 +142,12 @@ def _eval(args) -> int:
         metrics["glass_erased"] = True
     name = card.get("name", Path(args.model).stem)
     print(format_table(name, metrics))
+    if labels is not None:
+        from .evaluate import summarise_by
+
+        metrics["by"] = {"field": args.by, "groups": summarise_by(scenes, labels)}
+        for value, m in metrics["by"]["groups"].items():
+            print(f"\n{args.by} = {value}\n" + format_table(name, m).split("\n", 1)[1])
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(metrics, indent=1) + "\n")
@@ -169,6 +202,13 @@ def register(subparsers) -> None:
     p.add_argument("--erase-glass", action="store_true",
                    help="a probe: score with the glass erased from the depth (inpainted from the table, as "
                         "fsg train --glass-erase does): how much the network finds glass by its colour alone")
+    p.add_argument("--by", default=None, choices=("sensor", "camera", "table", "table_pattern"),
+                   help="--data (a generated dataset): also score each value of this scene draw field apart "
+                        "(fsg.sim.dataset_reader.scene_draw_labels), e.g. the stereo and the parametric scenes of "
+                        "a --sensor mix set")
+    p.add_argument("--part", default="all", choices=("all", "train", "val"),
+                   help="--data: score only the scenes the card's training run trained on (train) or held out "
+                        "(val), its split rebuilt from the card; train against val tells under- from overfitting")
     p.add_argument("--json", default=None, help="write the metrics here")
     p.add_argument("--height-plot", default=None, metavar="PNG",
                    help="--data: draw the top grasp's height against its label per class (fsg.train.height_plot)")

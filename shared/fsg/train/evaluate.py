@@ -172,6 +172,32 @@ def summarise(results: list[SceneResult]) -> dict:
     return out
 
 
+def card_training_split(card: dict) -> dict:
+    """{"train_dir", "val_fraction", "seed"} of the run that trained the card's grasp maps (its
+    `training.hyperparameters`; a composite's grasp network's, fsg.train.compose): what
+    `fsg eval --part` needs to rebuild that run's train / validation split (split_indices).
+    ValueError when the card records no such run (a hand-written or pre-training card)."""
+    t = card.get("training") or {}
+    grasp = (t.get("composition") or {}).get("grasp")
+    if grasp:
+        t = grasp.get("training") or {}
+    hp = t.get("hyperparameters") or {}
+    if "val_fraction" not in hp or "seed" not in hp:
+        raise ValueError("the model card records no training run (training.hyperparameters.val_fraction and "
+                         ".seed): --part needs the run's split")
+    return {"train_dir": (t.get("data") or {}).get("train_dir"), "val_fraction": float(hp["val_fraction"]),
+            "seed": int(hp["seed"])}
+
+
+def summarise_by(results: list[SceneResult], labels: dict[str, str]) -> dict[str, dict]:
+    """{label: `summarise` of the scenes with that label} (labels: scene id -> group, e.g.
+    fsg.sim.dataset_reader.scene_draw_labels; a scene without a label counts under "?")."""
+    groups = defaultdict(list)
+    for r in results:
+        groups[labels.get(r.scene_id, "?")].append(r)
+    return {k: summarise(v) for k, v in sorted(groups.items())}
+
+
 def evaluate_model(model_path: str | Path, samples: list[GraspSample], card: dict | None = None,
                    threads: int = 2, progress: bool = True, provider: str = "cpu", precision: str = "fp32",
                    scenes: list[SceneResult] | None = None) -> dict:

@@ -42,6 +42,14 @@ class GraspSample:
     glass_mask: np.ndarray | None = None
 
 
+def split_indices(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train, validation) indices (sorted) into a list of n samples: a training run's split
+    (`fsg train`, TrainConfig.val_fraction and .seed); `fsg eval --part` scores either part."""
+    perm = np.random.default_rng(seed).permutation(n)
+    n_val = max(1, int(round(n * val_fraction))) if n > 1 and val_fraction > 0 else 0
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+
+
 def shift_rects(rects: Iterable[GraspRectangle], dx: float, dy: float, scale: float = 1.0) -> list[GraspRectangle]:
     """Rectangles moved by (-dx, -dy) (into a crop at (dx, dy)) and then scaled by `scale`."""
     return [GraspRectangle((r.points - np.array([dx, dy])) * scale) for r in rects]

@@ -56,6 +56,7 @@ from .config import GLASS_ERASE_HEIGHTS, RGB_NORMS, TrainConfig, epoch_lr, resol
 from .datasets import GraspSample
 from .finetune import load_init_weights, parse_heads, trainable_parameters
 from .labels import paint_labels, stack_labels
+from .samples import split_indices
 
 log = logging.getLogger(__name__)
 
@@ -168,12 +169,6 @@ def mse_total(losses: dict) -> float:
 
 def loss_weight(name: str, cfg: TrainConfig) -> float:
     return {"height": cfg.height_loss_weight, "height_nll": cfg.height_nll_weight}.get(name, 1.0)
-
-
-def split_indices(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    perm = np.random.default_rng(seed).permutation(n)
-    n_val = max(1, int(round(n * val_fraction))) if n > 1 and val_fraction > 0 else 0
-    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
 
 
 #: Memory layout of the network and its input batches in training and validation: NHWC ("channels
