@@ -141,6 +141,54 @@ def test_erase_glass_replaces_the_glass_by_the_table_around_it():
     assert np.array_equal(erase_glass(depth, np.ones_like(mask)), depth)  # no table left to fill from
 
 
+def test_seen_through_glass_keeps_the_sensors_depth_texture_where_a_hole_is_smooth():
+    """see_through_rng: the erased patch is the inpainted table plus the sensor's own texture from
+    elsewhere in the image (same spread, no edge carried over), not a filled hole's smooth surface."""
+    import cv2
+    from fsg.train.augment import erase_glass, see_through_texture
+
+    rng = np.random.default_rng(3)
+    noise = cv2.GaussianBlur(rng.normal(0, 0.002, (160, 160)).astype(np.float32), (0, 0), 1.0)
+    depth = 1.0 + noise
+    mask = np.zeros((160, 160), bool)
+    mask[60:100, 60:100] = True
+    depth[mask] = 0.95  # an object 50 mm tall: its edge must not be copied as texture
+    hole = erase_glass(depth, mask, grow_px=0)
+    seen = erase_glass(depth, mask, grow_px=0, see_through_rng=np.random.default_rng(0))
+
+    def texture(d):
+        return (d - cv2.GaussianBlur(d, (0, 0), 3.0))[65:95, 65:95].std()
+
+    table = (depth - cv2.GaussianBlur(depth, (0, 0), 3.0))[10:40, 10:40].std()
+    assert texture(hole) < 0.3 * table  # a hole's inpainting is smooth
+    assert 0.7 * table < texture(seen) < 1.3 * table  # seen through: the table's own texture
+    assert abs(float((seen - hole)[mask].mean())) < 0.0005  # the same surface on average
+    assert np.abs(seen - 1.0)[mask].max() < 0.02  # no 50 mm edge carried into the patch
+    assert np.array_equal(seen[~mask], hole[~mask])  # outside the patch nothing changes
+    tex = see_through_texture(depth, mask)
+    assert np.all(tex[mask] == 0) and np.abs(tex).max() < 0.02
+
+
+def test_make_example_sees_through_with_its_probability_and_else_draws_as_before():
+    from fsg.train.config import TrainConfig
+    from fsg.train.trainer import input_spec, make_example, train
+
+    from .toydata import toy_samples
+
+    s = toy_samples(1)[0]
+    s.glass_mask = np.asarray(s.depth < 0.999)
+    s.depth = s.depth + np.random.default_rng(1).normal(0, 0.001, s.depth.shape).astype(np.float32)  # sensor noise
+    spec, heads = input_spec("ggcnn2-depth"), ("quality",)
+    base = dict(photometric=False, glass_erase_p=1.0)
+    x0, _, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**base))
+    x1, _, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**base, glass_erase_see_through=0.0))
+    assert np.array_equal(x0, x1)  # off (the default): the random stream and the example are unchanged
+    x2, _, _ = make_example(s, spec, heads, np.random.default_rng(0), TrainConfig(**base, glass_erase_see_through=1.0))
+    assert not np.array_equal(x0, x2)
+    with pytest.raises(ValueError, match="glass_erase_see_through"):
+        train(toy_samples(2), TrainConfig(glass_erase_see_through=2.0), "unused")
+
+
 def _paint_one_by_one(rects, shape, heights_m=None, height_map_m=None, width_scale_px=150.0, height_scale_m=0.2):
     """The painter as it was before its owner map: one full-image mask per rectangle, painted over
     the earlier ones (the reference the fast painter must equal bit for bit)."""

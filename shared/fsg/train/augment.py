@@ -19,7 +19,9 @@ planar ramp of up to `plane_tilt_rad` about the view centre (a table-plane calib
 stands for clear glass that a depth camera does not see at all (an active-stereo camera's dots pass
 through it to the table; other cameras return nothing there): the depth over the transparent
 objects' pixels, grown by `GLASS_ERASE_GROW_PX`, is replaced by the surface inpainted from around it
-(the table behind), so the network must find such glass from the colour image alone.
+(the table behind), so the network must find such glass from the colour image alone. With
+`TrainConfig.glass_erase_see_through` a share of the erased samples sees the table through the
+glass (active stereo): the patch also carries the sensor's depth texture, not a hole's smoothness.
 
 `drop_rgb` (after the photometric step; `TrainConfig.rgb_drop_p`) is the other modality's dropout:
 the colour image becomes one flat colour, its own mean, so the network also learns to find objects
@@ -139,10 +141,16 @@ def augment(rng: np.random.Generator, rgb, depth, rects, extra_maps=(), cfg: Aug
     return rgb, depth, rects, extra_maps
 
 
-def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_ERASE_GROW_PX) -> np.ndarray:
+def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_ERASE_GROW_PX,
+                see_through_rng: np.random.Generator | None = None) -> np.ndarray:
     """depth (H, W metres, all valid) with the pixels of `glass_mask` (H, W bool) grown by
     `grow_px` replaced by the surface inpainted from around them (fsg.preprocess.inpaint_depth,
-    the service's own filling): glass the depth camera does not see. Returns a new float32 array."""
+    the service's own filling): glass the depth camera does not see. Returns a new float32 array.
+
+    see_through_rng given: the glass is seen through rather than missing (an active-stereo camera
+    whose dots pass through it to the table): the patch also gets the sensor's own texture, the
+    depth's residual about its smoothed self (`see_through_texture`) from a random shift of the
+    image, so it reads as table rather than as a filled hole."""
     m = np.asarray(glass_mask, np.uint8)
     if grow_px > 0:
         m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow_px + 1, 2 * grow_px + 1)))
@@ -150,7 +158,31 @@ def erase_glass(depth: np.ndarray, glass_mask: np.ndarray, grow_px: int = GLASS_
     if not m.any() or m.all():
         return out
     out[m > 0] = 0.0
-    return inpaint_depth(out)
+    out = inpaint_depth(out)
+    if see_through_rng is not None:
+        tex = see_through_texture(np.asarray(depth, np.float32), m > 0)
+        h, w = out.shape
+        dy, dx = int(see_through_rng.integers(h // 4, 3 * h // 4)), int(see_through_rng.integers(w // 4, 3 * w // 4))
+        tex = np.roll(tex, (dy, dx), axis=(0, 1))
+        out[m > 0] += tex[m > 0]
+    return out
+
+
+#: Smoothing scale (px) and clip (robust sigmas) of `see_through_texture`.
+SEE_THROUGH_SMOOTH_PX = 3.0
+SEE_THROUGH_CLIP_SIGMA = 3.0
+
+
+def see_through_texture(depth: np.ndarray, exclude: np.ndarray) -> np.ndarray:
+    """The sensor's own depth texture (H, W metres): depth minus its Gaussian-smoothed self
+    (SEE_THROUGH_SMOOTH_PX), clipped to SEE_THROUGH_CLIP_SIGMA robust sigmas (1.4826 x the median
+    absolute residual off `exclude`) so object edges do not carry over; 0 on `exclude` (H, W bool)."""
+    res = depth - cv2.GaussianBlur(depth, (0, 0), SEE_THROUGH_SMOOTH_PX)
+    keep = ~np.asarray(exclude, bool)
+    sigma = 1.4826 * float(np.median(np.abs(res[keep]))) if keep.any() else 0.0
+    res = np.clip(res, -SEE_THROUGH_CLIP_SIGMA * sigma, SEE_THROUGH_CLIP_SIGMA * sigma)
+    res[~keep] = 0.0
+    return res.astype(np.float32)
 
 
 def drop_rgb(rgb: np.ndarray) -> np.ndarray:

@@ -58,6 +58,7 @@ fine-tune the checkpoint it starts from and the heads it trains (fsg.train.finet
     height_nll_weight: float = 1.0  # weight of the height_logvar head's Gaussian NLL (fsg)
     height_loss_region: str = "map"  # "grasps": the height terms over the labelled grasp pixels only
     glass_erase_p: float = 0.0  # per augmented sample with glass: probability its glass is erased from the depth
+    glass_erase_see_through: float = 0.0  # per erased sample: probability the glass is seen through (sensor texture kept)
     glass_erase_height: str = "learn"  # an erased sample's height loss (GLASS_ERASE_HEIGHTS): "learn", or "skip" (weight 0)
     rgb_drop_p: float = 0.0  # per augmented sample with colour: probability its colour image is made one flat colour
     rgb_norm: str = "mean"  # the colour input's normalisation (RGB_NORMS): GG-CNN's global mean, or "standardise"

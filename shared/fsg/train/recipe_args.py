@@ -40,6 +40,10 @@ def add_recipe_args(p) -> None:
     p.add_argument("--glass-erase", type=float, default=0.0, metavar="P",
                    help="probability (0..1) that an augmented sample's transparent objects are erased from "
                         "its depth (inpainted from the table around them): clear glass the camera does not see")
+    p.add_argument("--glass-erase-see-through", type=float, default=0.0, metavar="P",
+                   help="probability (0..1) that an erased sample's glass is seen through rather than missing: "
+                        "the patch keeps the sensor's depth texture (an active-stereo camera sees the table "
+                        "through clear glass) instead of a filled hole's smoothness")
     p.add_argument("--glass-erase-height", choices=("learn", "skip"), default="learn",
                    help="the height loss of a sample whose glass was erased: learnt as for any sample (default), "
                         "or skipped (its grasp maps still learn): a height the depth no longer shows is not taught")
@@ -74,6 +78,7 @@ def config_from_args(args) -> TrainConfig:
                        max_minutes=args.max_minutes, height_loss_weight=args.height_weight,
                        height_nll_weight=args.height_nll_weight, lr_schedule=args.lr_schedule,
                        height_loss_region=args.height_loss_region, glass_erase_p=args.glass_erase,
+                       glass_erase_see_through=args.glass_erase_see_through,
                        glass_erase_height=args.glass_erase_height,
                        rgb_drop_p=args.rgb_drop, rgb_norm=args.rgb_norm, doconv=False if args.no_doconv else None,
                        photometric=not args.no_photometric, init_from=args.init_from, train_heads=args.train_heads)

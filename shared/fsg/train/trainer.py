@@ -100,7 +100,8 @@ def make_example(s: GraspSample, spec: dict, heads: tuple[str, ...], rng: np.ran
     erased = False
     if rng is not None and cfg.augment:
         if cfg.glass_erase_p > 0 and s.glass_mask is not None and rng.random() < cfg.glass_erase_p:
-            depth, erased = erase_glass(depth, s.glass_mask), True
+            see = rng if cfg.glass_erase_see_through > 0 and rng.random() < cfg.glass_erase_see_through else None
+            depth, erased = erase_glass(depth, s.glass_mask, see_through_rng=see), True
         rgb, depth, rects, extra = augment(rng, rgb, depth, rects, extra,
                                            AugmentConfig(photometric=cfg.photometric))
         if cfg.rgb_drop_p > 0 and rgb is not None and "r" in spec["channels"] and rng.random() < cfg.rgb_drop_p:
@@ -245,7 +246,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
         raise ValueError("no training samples")
     if cfg.glass_erase_height not in GLASS_ERASE_HEIGHTS:
         raise ValueError(f"glass_erase_height must be one of {GLASS_ERASE_HEIGHTS}, got {cfg.glass_erase_height!r}")
-    for name in ("glass_erase_p", "rgb_drop_p"):
+    for name in ("glass_erase_p", "glass_erase_see_through", "rgb_drop_p"):
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             raise ValueError(f"{name} must lie in [0, 1], got {getattr(cfg, name)}")
     if cfg.glass_erase_p > 0 and not any(getattr(s, "glass_mask", None) is not None for s in samples):
