@@ -24,6 +24,8 @@ def test_labels_are_the_recorded_draw_of_every_scene(mixed):
         labels = scene_draw_labels(mixed, field)
         assert labels == {f"test{i}": str(ds[i]["draw"][field]) for i in range(len(ds))}
     assert set(scene_draw_labels(mixed, "sensor").values()) <= {"fuzzy", "stereo"}
+    assert scene_draw_labels(mixed, "tilt") == {f"test{i}": "straight" if ds[i]["draw"]["tilt_deg"] == 0 else "tilted"
+                                                for i in range(len(ds))}
     with pytest.raises(ValueError, match="draw field must be one of"):
         scene_draw_labels(mixed, "light")
 
@@ -34,6 +36,21 @@ def test_a_scene_of_the_layout_world_has_the_layout_values(tmp_path):
     assert scene_draw_labels(tmp_path / "fixed", "sensor") == {"test0": "ideal", "test1": "ideal"}
     assert set(scene_draw_labels(tmp_path / "fixed", "table").values()) == {"wood"}
     assert set(scene_draw_labels(tmp_path / "fixed", "table_pattern").values()) == {"none"}
+    assert set(scene_draw_labels(tmp_path / "fixed", "tilt").values()) == {"straight"}
+    generate(tmp_path / "tilted", scenes=1, split="test", seed=1, overrides={"tilt_deg": 10.0}, progress=False)
+    assert scene_draw_labels(tmp_path / "tilted", "tilt") == {"test0": "tilted"}
+
+
+def test_the_eval_command_offers_every_draw_field():
+    import argparse
+
+    from fsg.sim.dataset_reader import DRAW_LABEL_FIELDS
+    from fsg.train.cli import register
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    register(sub)
+    by = next(a for a in sub.choices["eval"]._actions if a.dest == "by")
+    assert tuple(by.choices) == DRAW_LABEL_FIELDS
 
 
 def test_eval_scores_each_sensor_and_the_runs_validation_part(mixed, tmp_path):

@@ -103,8 +103,9 @@ def iter_scenes(path):
     yield from SyntheticDataset(path)
 
 
-#: Scene draw fields `scene_draw_labels` reads (fsg.sim.randomise.WorldDraw): categorical ones.
-DRAW_LABEL_FIELDS = ("sensor", "camera", "table", "table_pattern")
+#: Scene draw fields `scene_draw_labels` reads (fsg.sim.randomise.WorldDraw): categorical ones, and
+#: "tilt": "straight" (the camera straight down, tilt_deg 0) or "tilted".
+DRAW_LABEL_FIELDS = ("sensor", "camera", "table", "table_pattern", "tilt")
 
 
 def scene_draw_labels(path, field: str) -> dict[str, str]:
@@ -125,7 +126,8 @@ def scene_draw_labels(path, field: str) -> dict[str, str]:
             index = [int(i) for i in z["scene_index"]]
             draws = json.loads(str(z["draws_json"])) if "draws_json" in z.files else [None] * len(index)
         for i, d in zip(index, draws):
-            value = (d or layout).get(field)
+            d = d or layout
+            value = ("straight" if float(d["tilt_deg"]) == 0.0 else "tilted") if field == "tilt" else d.get(field)
             out[f"{split}{i}"] = "none" if value is None else str(value)
     return out
 

@@ -202,7 +202,7 @@ def register(subparsers) -> None:
     p.add_argument("--erase-glass", action="store_true",
                    help="a probe: score with the glass erased from the depth (inpainted from the table, as "
                         "fsg train --glass-erase does): how much the network finds glass by its colour alone")
-    p.add_argument("--by", default=None, choices=("sensor", "camera", "table", "table_pattern"),
+    p.add_argument("--by", default=None, choices=("sensor", "camera", "table", "table_pattern", "tilt"),
                    help="--data (a generated dataset): also score each value of this scene draw field apart "
                         "(fsg.sim.dataset_reader.scene_draw_labels), e.g. the stereo and the parametric scenes of "
                         "a --sensor mix set")
