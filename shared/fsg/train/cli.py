@@ -170,6 +170,8 @@ def _data_args(p, required=True):
 
 
 def register(subparsers) -> None:
+    from fsg.sim.dataset_reader import DRAW_LABEL_FIELDS
+
     p = subparsers.add_parser("train", help="train a grasp network (fsg, ggcnn2-rgbd, ggcnn2-depth)")
     p.add_argument("--model", required=True, choices=MODEL_CHOICES)
     _data_args(p)
@@ -202,7 +204,7 @@ def register(subparsers) -> None:
     p.add_argument("--erase-glass", action="store_true",
                    help="a probe: score with the glass erased from the depth (inpainted from the table, as "
                         "fsg train --glass-erase does): how much the network finds glass by its colour alone")
-    p.add_argument("--by", default=None, choices=("sensor", "camera", "table", "table_pattern", "tilt"),
+    p.add_argument("--by", default=None, choices=DRAW_LABEL_FIELDS,
                    help="--data (a generated dataset): also score each value of this scene draw field apart "
                         "(fsg.sim.dataset_reader.scene_draw_labels), e.g. the stereo and the parametric scenes of "
                         "a --sensor mix set")
