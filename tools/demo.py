@@ -221,7 +221,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
     import logging
 
     from fsg.geometry import PinholeCamera, TablePlane
-    from fsg.grasp_client import GraspClient
+    from fsg.grasp_client import FailedGrasps, GraspClient
 
     logging.getLogger("httpx").setLevel(logging.WARNING)
     n = max(0, int(args.objects))
@@ -235,6 +235,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
     board = StatusBoard(zc)
     recorder, tap = _recorder(args, zc)
     fails_in_row, max_attempts = 0, 2 * n + args.max_failures
+    memory = FailedGrasps()  # the next request avoids the spots that failed since the last pick
     try:
         with GraspClient(url) as http:
             while True:
@@ -256,7 +257,7 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
                 cam = PinholeCamera(frame.intrinsics, frame.T_world_camera)
                 plane = TablePlane.from_coefficients(frame.table_plane) if frame.table_plane else None
                 ans = http.grasp(frame.rgb, frame.depth_m(), cam, plane, model=args.model, top_k=3,
-                                 execute=True, overlay=True)
+                                 execute=True, overlay=True, avoid=memory.param())
                 if ans.get("overlay_png_base64"):
                     (out / f"pick{i}.png").write_bytes(base64.b64decode(ans["overlay_png_base64"]))
                 if recorder:
@@ -291,8 +292,10 @@ def pick_loop(args, zc, ex_id: str, url: str, out: Path) -> LoopSummary:
                 if rec["success"]:
                     summary.picks += 1
                     fails_in_row = 0
+                    memory.succeeded()
                 else:
                     fails_in_row += 1
+                    memory.failed(top)
         summary.completed = True
     finally:
         board.close()

@@ -322,3 +322,33 @@ def parse_roi(text: str | None, width: int, height: int, size: int) -> tuple[int
         raise bad_input(f"roi: the {size}x{size} crop at x0={x0}, y0={y0} is outside the {width}x{height} image",
                         "roi", "roi_outside")
     return x0, y0
+
+
+#: At most this many avoided points per request (`avoid`).
+MAX_AVOID_POINTS = 32
+
+
+def parse_avoid(text: str | None, width: int, height: int) -> np.ndarray | None:
+    """'u,v;u,v;...' (points to keep grasps away from, the uploaded image's pixels, e.g. the pixel
+    of a grasp that just failed) -> (n, 2) float array; None or empty = none."""
+    if text is None or text.strip() == "":
+        return None
+    pts = []
+    for i, item in enumerate(text.replace(" ", "").strip(";").split(";")):
+        parts = item.split(",")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            u, v = (float(p) for p in parts)
+            if not (np.isfinite(u) and np.isfinite(v)):
+                raise ValueError
+        except ValueError:
+            raise bad_input(f"avoid: point {i} is {item[:40]!r}; expected 'u,v' (pixels), points separated by ';'",
+                            "avoid", "invalid_avoid") from None
+        if not (0 <= u <= width - 1 and 0 <= v <= height - 1):
+            raise bad_input(f"avoid: point {i} ({u:g}, {v:g}) is outside the {width}x{height} image "
+                            "(points are the uploaded image's pixels)", "avoid", "avoid_outside")
+        pts.append((u, v))
+    if len(pts) > MAX_AVOID_POINTS:
+        raise bad_input(f"avoid: {len(pts)} points, at most {MAX_AVOID_POINTS}", "avoid", "too_many_avoid")
+    return np.asarray(pts, np.float64)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from fsg.geometry import CameraIntrinsics, GeometryError, PinholeCamera, TablePlane
-from fsg.postprocess import RankedGrasp, decode_outputs, rank_grasps
+from fsg.postprocess import AvoidZone, RankedGrasp, decode_outputs, rank_grasps
 from fsg.preprocess import (
     FilterConfig,
     PreprocessError,
@@ -58,6 +58,8 @@ class GraspRequest:
     overlay: bool = False
     execute: bool = False
     stream: str | None = None
+    avoid: str | None = None  # 'u,v;u,v': uploaded-image pixels no grasp may lie near (decode.parse_avoid)
+    avoid_radius_m: float = 0.03  # the avoided discs' radius on the table plane (m)
 
 
 @dataclass
@@ -203,6 +205,20 @@ def make_plan(g: RankedGrasp, cam: CameraInfo, k: CameraIntrinsics, cell: str, m
         source=model, request_id=request_id)
 
 
+def _avoid_zone(view: NetworkView, avoid_px: np.ndarray | None, radius_m: float) -> AvoidZone | None:
+    """The request's avoided source pixels as discs of the network view: the radius (m on the
+    table plane) in view pixels at the table's distance (exact on a metric view; 1 m when the
+    distance is unknown)."""
+    if avoid_px is None:
+        return None
+    if not (math.isfinite(radius_m) and radius_m > 0):
+        raise bad_input(f"avoid_radius_m: must be > 0 (metres), got {radius_m}", "avoid_radius_m", "invalid_avoid")
+    u, v = view.source_to_view(avoid_px[:, 0], avoid_px[:, 1])
+    d = view.camera_height_m
+    r_px = radius_m * view.fx / d if (math.isfinite(d) and d > 0) else radius_m * view.fx
+    return AvoidZone(np.stack([u, v], axis=1), float(r_px))
+
+
 def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pixels: int, max_camera_bytes: int,
               filters: TemporalFilters | None, cell: str, t_start: float | None = None) -> GraspResult:
     """The whole pipeline of one request; raises ApiError for anything wrong with the input."""
@@ -228,6 +244,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
             raise bad_input(f"depth: image {w}x{h} is smaller than the {size}x{size} network input", "depth",
                             "image_too_small")
         xy = dec.parse_roi(req.roi, w, h, size)
+        avoid_px = dec.parse_avoid(req.avoid, w, h)
         k = _intrinsics(cam, w, h)
         t1 = time.perf_counter()
         try:
@@ -258,7 +275,8 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     maps = decode_outputs(outputs, card.output)
     T = np.asarray(cam.T_world_camera, dtype=np.float64) if cam.T_world_camera is not None else None
     try:
-        ranked = rank_grasps(maps, view, filled, plane, T, top_k=req.top_k, postprocess=card.postprocess)
+        ranked = rank_grasps(maps, view, filled, plane, T, top_k=req.top_k, postprocess=card.postprocess,
+                             avoid=_avoid_zone(view, avoid_px, req.avoid_radius_m))
     except GeometryError as exc:
         raise bad_input(f"no usable grasp geometry: {exc}", "depth", "geometry") from None
     grasps = [grasp_out(g) for g in ranked]

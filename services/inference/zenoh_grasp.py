@@ -61,7 +61,8 @@ def request_of_frame(frame: RGBDFrame, opts: GraspOptions) -> GraspRequest:
     if frame.depth_filtered:
         cam["depth_filtered"] = True
     return GraspRequest(frame.rgb, frame.depth_m(), json.dumps(cam).encode(), top_k=opts.top_k, roi=opts.roi,
-                        overlay=opts.overlay, execute=opts.execute, stream=opts.stream)
+                        overlay=opts.overlay, execute=opts.execute, stream=opts.stream, avoid=opts.avoid,
+                        avoid_radius_m=opts.avoid_radius_m)
 
 
 class GraspQueryable:

@@ -22,6 +22,8 @@ import numpy as np
 from .geometry import PinholeCamera, TablePlane
 
 RGB_FORMATS = ("png", "npy")
+#: The service's limit on avoided points per request (fsg_inference.decode.MAX_AVOID_POINTS).
+MAX_AVOID_POINTS = 32
 DEPTH_FORMATS = ("npy", "npy16", "png")
 
 
@@ -88,6 +90,33 @@ def encode_request(rgb: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera,
 
 
 API_KEY_ENV = "FSG_CLIENT_API_KEY"
+
+
+class FailedGrasps:
+    """A pick loop's memory of the grasps that failed since the last success: their pixels (the
+    uploaded image's) go in the next request's `avoid`, so a camera that has not moved is not
+    sent to the same failing spot again. A success clears it (the scene has changed); at most the
+    last MAX_AVOID_POINTS are kept."""
+
+    def __init__(self, enabled: bool = True):
+        self.enabled = enabled
+        self._points: list[tuple[float, float]] = []
+
+    def failed(self, grasp: dict) -> None:
+        """Remember an answered grasp (POST /grasp's grasps[i]) that failed."""
+        if self.enabled:
+            p = grasp["pixel"]
+            self._points = (self._points + [(float(p["x"]), float(p["y"]))])[-MAX_AVOID_POINTS:]
+
+    def succeeded(self) -> None:
+        self._points.clear()
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def param(self) -> str | None:
+        """The `avoid` query parameter ('u,v;u,v'), None when there is nothing to avoid."""
+        return ";".join(f"{u:.1f},{v:.1f}" for u, v in self._points) or None
 
 
 class GraspClient:

@@ -10,7 +10,8 @@ A query's payload is either
 
 Options (`GraspOptions`, the query parameters of POST /grasp): top_k (1..50, default 5), model
 (default: the service's default model), execute (publish the top grasp as a plan), roi ("x0,y0"),
-overlay, stream (temporal-filter stream id). An unknown option is an error naming it.
+overlay, stream (temporal-filter stream id), avoid ("u,v;u,v": pixels no grasp may lie near) and
+avoid_radius_m (default 0.03). An unknown option is an error naming it.
 
 The reply is the JSON of POST /grasp (fsg.schemas.GraspResponse), encoding application/json, with
 the answering replica's id in the reply's attachment (`{"replica": id}`); an error is a reply error
@@ -55,6 +56,8 @@ class GraspOptions(BaseModel):
     roi: str | None = Field(None, max_length=40)
     overlay: bool = False
     stream: Id | None = None
+    avoid: str | None = Field(None, max_length=1000)
+    avoid_radius_m: float = Field(0.03, gt=0, le=0.25)
 
 
 class OptionsError(ValueError):
@@ -162,7 +165,8 @@ class ZenohGraspClient:
     def grasp_reply(self, camera_id: str | None = None, frame=None, *, top_k: int = 5, model: str | None = None,
                     execute: bool = False, roi: str | None = None, overlay: bool = False,
                     stream: str | None = None, timeout: float = 30.0,
-                    replica: str | None = None) -> tuple[dict, str | None]:
+                    replica: str | None = None, avoid: str | None = None,
+                    avoid_radius_m: float | None = None) -> tuple[dict, str | None]:
         """(answer, id of the replica that answered). `replica`: ask that replica only; timeout:
         seconds. GraspQueryError for the service's error reply, GraspNoReply when no reply came."""
         import zenoh
@@ -170,7 +174,8 @@ class ZenohGraspClient:
         if (camera_id is None) == (frame is None):
             raise ValueError("give camera_id or frame (one of them)")
         opts = {"top_k": top_k, "execute": execute}
-        opts.update({k: v for k, v in (("model", model), ("roi", roi), ("stream", stream)) if v is not None})
+        opts.update({k: v for k, v in (("model", model), ("roi", roi), ("stream", stream), ("avoid", avoid),
+                                       ("avoid_radius_m", avoid_radius_m)) if v is not None})
         if overlay:
             opts["overlay"] = True
         attachment = None

@@ -18,6 +18,10 @@ metric view (fsg.view) `limit_openings` caps each grasp's width at that opening,
 pixels at the grasp's top (ground resolution, magnified by d / (d - h) for a top h above a table
 d away). Session 17: FSG answered the held-out cups 1.22x the labelled opening (median; RGB-D
 GG-CNN2 0.98x), up to 129 mm.
+
+Avoided points (`AvoidZone`, the request's `avoid`): a cell that just failed a grasp asks again
+with that grasp's pixel, and no grasp within the zone's radius of it is answered, so the next
+attempt goes elsewhere instead of repeating the failure on an unchanged scene.
 """
 
 from __future__ import annotations
@@ -42,6 +46,22 @@ HEIGHT_SIGMA_ENCODING = "logvar_normalised"
 DEFAULT_OUTPUT_SPEC = {"width_scale_px": 150.0, "height_scale_m": 0.2, "height_sigma": HEIGHT_SIGMA_ENCODING}
 DEFAULT_POSTPROCESS = {"gaussian_sigma_px": 2.0, "min_distance_px": 10, "threshold": 0.05,
                        "plateau_rel": 0.3, "maxima_window_px": 41, "max_opening_m": 0.095}
+
+
+@dataclass(frozen=True)
+class AvoidZone:
+    """Discs of the network view no grasp may fall in: centres (n, 2) view pixels (x, y), radius px."""
+
+    centres: np.ndarray
+    radius_px: float
+
+    def mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """(H, W) bool: True inside any disc."""
+        ys, xs = np.mgrid[0:shape[0], 0:shape[1]]
+        out = np.zeros(shape, bool)
+        for cx, cy in np.asarray(self.centres, np.float64).reshape(-1, 2):
+            out |= (xs - cx) ** 2 + (ys - cy) ** 2 <= self.radius_px ** 2
+        return out
 
 
 @dataclass
@@ -129,14 +149,23 @@ def _median(a: np.ndarray) -> float:
     return float(mid.mean())
 
 
-def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = None) -> list[CropGrasp]:
-    """Ranked distinct grasps of a crop (paper Eq. 5-6, smoothed Q + connected components)."""
+def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = None,
+                   avoid: AvoidZone | None = None) -> list[CropGrasp]:
+    """Ranked distinct grasps of a crop (paper Eq. 5-6, smoothed Q + connected components); no grasp
+    lies in `avoid` (its smoothed quality is zeroed there before the maxima are found: empty when
+    the zone covers the whole view)."""
     if top_k < 1:
         raise ValueError("top_k must be >= 1")
     cfg = {**DEFAULT_POSTPROCESS, **(postprocess or {})}
     q = np.nan_to_num(maps.quality, nan=0.0)
     sigma = float(cfg["gaussian_sigma_px"])
     qs = cv2.GaussianBlur(q, (0, 0), sigma) if sigma > 0 else q
+    allowed = None
+    if avoid is not None and len(avoid.centres):
+        allowed = ~avoid.mask(qs.shape)
+        if not allowed.any():
+            return []
+        qs = np.where(allowed, qs, np.float32(-1.0)).astype(qs.dtype, copy=False)
     md = int(cfg["min_distance_px"])
     k = 2 * max(1, int(cfg["maxima_window_px"]) // 2) + 1
     dil = cv2.dilate(qs, np.ones((k, k), np.uint8))
@@ -161,7 +190,7 @@ def detect_grasps(maps: GraspMaps, top_k: int = 5, postprocess: dict | None = No
                 j = int(np.argmin((xs[mine] - cx) ** 2 + (ys[mine] - cy) ** 2))
                 xi, yi = int(xs[mine][j]), int(ys[mine][j])
             candidates.append((float(best[lab]), xi, yi))
-    if not candidates:  # Eq. 5a: the arg-max of Q is always a grasp
+    if not candidates:  # Eq. 5a: the arg-max of Q (outside the avoided zone) is always a grasp
         yi, xi = np.unravel_index(int(np.argmax(qs)), qs.shape)
         candidates.append((float(qs[yi, xi]), int(xi), int(yi)))
     candidates.sort(key=lambda t: -t[0])
@@ -243,18 +272,19 @@ def _geometry_depth(z: float, view: NetworkView) -> float:
 
 def rank_grasps(maps: GraspMaps, view: NetworkView, depth_view: np.ndarray, plane: TablePlane,
                 T_world_camera: np.ndarray | None = None, hand: HandConstants = HandConstants(), top_k: int = 5,
-                postprocess: dict | None = None, z_rule: str = "paper", use_sigma: bool = True) -> list[RankedGrasp]:
+                postprocess: dict | None = None, z_rule: str = "paper", use_sigma: bool = True,
+                avoid: AvoidZone | None = None) -> list[RankedGrasp]:
     """Maps of the network view -> ranked grasps in the uploaded image's pixels with heights,
     primitive and world pose (Eq. 3 through the view camera, fsg.view: exact for a tilted camera).
 
     depth_view: filled view depth (m along the view axis). Without a height head (baselines) h* is
     the measured height, so the primitive follows the depth reading alone; use_sigma=False ignores
-    the height's predicted spread (the ablation).
+    the height's predicted spread (the ablation); avoid: view-pixel discs no grasp may fall in.
     """
     vcam = view.view_camera(T_world_camera)
     vcam_source = view.view_camera()  # view pixels -> source camera frame
     results = []
-    for rank, cg in enumerate(detect_grasps(maps, top_k, postprocess), start=1):
+    for rank, cg in enumerate(detect_grasps(maps, top_k, postprocess, avoid), start=1):
         g = cg.grasp
         z = _median(_window(depth_view, int(g.x), int(g.y), 1))
         h_meas = float(plane.height_of(vcam_source.pixel_to_world(g.x, g.y, z))) if z > 0 else float("nan")

@@ -136,6 +136,10 @@ def test_clutter_rounds_clear_the_table_or_stop(cell, tmp_path):
     else:
         assert rnd["stop"] in ("table clear", "attempt limit")
     assert rnd["picked"] == sum(a["success"] for a in rnd["log"]) and rnd["in_basket"] >= rnd["picked"]
+    # each request avoided the grasps that failed since the last success (the cell's memory)
+    assert data["avoid_failed"] is True and rnd["log"][0]["avoided"] == 0
+    for prev, nxt in zip(rnd["log"], rnd["log"][1:]):
+        assert nxt["avoided"] == (0 if prev["success"] else prev["avoided"] + (prev["reason"] != "no grasp"))
     assert data["clearance_rate"] == rnd["in_basket"] / 3
     assert json.loads((tmp_path / "c.json").read_text())["methods"]["FSG"]["attempts"] == rnd["attempts"]
     assert (tmp_path / "clutter_bench.png").stat().st_size > 1000 and (tmp_path / "clutter_bench.md").exists()

@@ -133,3 +133,29 @@ def test_the_key_comes_from_the_environment(monkeypatch):
         assert client._http.headers["x-api-key"] == "k-env"
     with GraspClient("http://127.0.0.1:9", api_key="k-arg") as client:
         assert client._http.headers["x-api-key"] == "k-arg"
+
+
+def test_failed_grasps_memory_gives_the_avoid_parameter():
+    from fsg.grasp_client import MAX_AVOID_POINTS, FailedGrasps
+
+    m = FailedGrasps()
+    assert m.param() is None and len(m) == 0
+    m.failed({"pixel": {"x": 101.25, "y": 40.0}})
+    m.failed({"pixel": {"x": 7, "y": 8.04}})
+    assert m.param() == "101.2,40.0;7.0,8.0" and len(m) == 2
+    m.succeeded()  # the scene has changed: nothing to avoid
+    assert m.param() is None
+    for i in range(MAX_AVOID_POINTS + 5):
+        m.failed({"pixel": {"x": i, "y": 0}})
+    pts = m.param().split(";")
+    assert len(pts) == MAX_AVOID_POINTS and pts[0] == "5.0,0.0"  # the latest are kept
+    off = FailedGrasps(enabled=False)
+    off.failed({"pixel": {"x": 1, "y": 2}})
+    assert off.param() is None
+
+
+def test_the_clients_avoid_limit_is_the_services():
+    from fsg.grasp_client import MAX_AVOID_POINTS
+    from fsg_inference.decode import MAX_AVOID_POINTS as SERVICE_LIMIT
+
+    assert MAX_AVOID_POINTS == SERVICE_LIMIT

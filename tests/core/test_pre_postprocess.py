@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 from fsg.geometry import D435_640x480, TablePlane, angle_difference
-from fsg.postprocess import GraspMaps, decode_outputs, detect_grasps, rank_grasps
+from fsg.postprocess import AvoidZone, GraspMaps, decode_outputs, detect_grasps, rank_grasps
 from fsg.preprocess import (
     PreprocessError,
     Roi,
@@ -149,6 +149,28 @@ def test_detect_and_rank_grasps():
     assert (g.grasp.x, g.grasp.y) == (290, 170)  # full-image coordinates
     assert g.h_meas == pytest.approx(0.05, abs=1e-4) and g.primitive.primitive == 2
     assert g.world is not None and g.world.z == pytest.approx(0.05, abs=1e-4)
+
+
+def test_avoided_zone_drops_the_grasps_inside_it():
+    maps = _maps_with_peak(120, 80, math.radians(35), 45.0, 0.05)
+    # the strong grasp at (120, 80) avoided: the weaker one at (60, 250) is the top grasp, then
+    # (weaker still) the peak's flank just outside the disc; nothing inside it
+    zone = AvoidZone(np.array([[123.0, 78.0]]), 15.0)
+    found = detect_grasps(maps, top_k=3, avoid=zone)
+    assert (found[0].grasp.x, found[0].grasp.y) == (60, 250)
+    assert all(not zone.mask((300, 300))[int(g.grasp.y), int(g.grasp.x)] for g in found)
+    assert all(g.grasp.quality < 0.3 for g in found[1:])
+    # a disc that only grazes the peak's flank (20 px away, radius 8) leaves it in place
+    found = detect_grasps(maps, top_k=3, avoid=AvoidZone(np.array([[140.0, 80.0]]), 8.0))
+    assert (found[0].grasp.x, found[0].grasp.y) == (120, 80)
+    # both avoided: only the Eq. 5a arg-max outside the discs is left, never a point inside them
+    zone = AvoidZone(np.array([[120.0, 80.0], [60.0, 250.0]]), 30.0)
+    found = detect_grasps(maps, top_k=3, avoid=zone)
+    assert len(found) == 1 and not zone.mask((300, 300))[int(found[0].grasp.y), int(found[0].grasp.x)]
+    # a zone over the whole view: no grasp at all
+    assert detect_grasps(maps, top_k=3, avoid=AvoidZone(np.array([[150.0, 150.0]]), 300.0)) == []
+    # no centres: as without a zone
+    assert [g.grasp.x for g in detect_grasps(maps, 3, avoid=AvoidZone(np.zeros((0, 2)), 20.0))] == [120, 60]
 
 
 def test_plateau_of_maxima_gives_its_centre():

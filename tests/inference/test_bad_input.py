@@ -138,6 +138,20 @@ def test_roi(client, scene, roi, words):
     err(post(client, scene["rgb_png"], scene["depth_png"], scene["camera"], {"roi": roi}), 422, "roi", *words)
 
 
+@pytest.mark.parametrize("avoid,words", [("700,10", ["outside", "640x480"]), ("10,-2", ["outside"]),
+                                         ("10", ["u,v"]), ("a,b", ["u,v"]), ("1,2;nan,3", ["point 1"]),
+                                         (";".join(["5,5"] * 33), ["at most 32"])])
+def test_avoid(client, scene, avoid, words):
+    err(post(client, scene["rgb_png"], scene["depth_png"], scene["camera"], {"avoid": avoid}), 422, "avoid", *words)
+
+
+@pytest.mark.parametrize("radius", [0, -0.01, 0.3, "wide"])
+def test_avoid_radius_out_of_range(client, scene, radius):
+    err(post(client, scene["rgb_png"], scene["depth_png"], scene["camera"], {"avoid": "300,200",
+                                                                             "avoid_radius_m": radius}),
+        422, "avoid_radius_m")
+
+
 def test_image_smaller_than_network_input(client):
     rgb = np.zeros((200, 200, 3), np.uint8)
     d = np.ones((200, 200), np.float32)

@@ -108,6 +108,30 @@ def test_roi_moves_the_crop_and_overlay(client, scene):
     assert not np.array_equal(img[..., ::-1], scene["rgb"])  # grasps are drawn
 
 
+def test_avoid_moves_the_answer_off_a_failed_grasp(client, scene):
+    """The cell's memory of a failed grasp: with its pixel in `avoid`, no answered grasp lies within
+    avoid_radius_m of it on the table, and the others keep their rank order."""
+    files = files_for(scene["rgb_png"], scene["depth_png"], scene["camera"])
+    first = client.post("/grasp", files=files, params={"top_k": 5})
+    assert first.status_code == 200, first.text
+    gs = first.json()["grasps"]
+    top = gs[0]["pixel"]
+    radius_m = 0.03
+    r_px = radius_m * 609.7 / 1.0  # the table 1 m away
+    r = client.post("/grasp", files=files, params={"top_k": 5, "avoid": f"{top['x']:.1f},{top['y']:.1f}",
+                                                   "avoid_radius_m": radius_m})
+    assert r.status_code == 200, r.text
+    again = r.json()["grasps"]
+    assert again, "the scene has grasps away from the avoided one"
+    for g in again:  # the view maps source pixels through a homography: allow a pixel
+        assert math.hypot(g["pixel"]["x"] - top["x"], g["pixel"]["y"] - top["y"]) > r_px - 1.5
+    # the grasps of the first answer that lie well clear of the disc are answered again, in order
+    far = [(g["pixel"]["x"], g["pixel"]["y"]) for g in gs
+           if math.hypot(g["pixel"]["x"] - top["x"], g["pixel"]["y"] - top["y"]) > r_px + 15]
+    kept = [(g["pixel"]["x"], g["pixel"]["y"]) for g in again]
+    assert [p for p in kept if p in far] == [p for p in far if p in kept]
+
+
 def test_given_table_plane_is_used(client, scene):
     cam = {**scene["camera"], "table_plane": [0.0, 0.0, -1.0, 0.9]}  # table at 0.9 m
     r = client.post("/grasp", files=files_for(scene["rgb_png"], scene["depth_png"], cam))

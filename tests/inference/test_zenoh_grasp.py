@@ -105,6 +105,14 @@ def test_a_camera_id_query_ranks_the_cameras_latest_frame(zsrv, zc):
     answer = zc.grasp("cam0", top_k=3, timeout=30)
     assert len(answer["grasps"]) == 3
     _same(answer, r.json())
+    # `avoid` over Zenoh as over HTTP: the top grasp's pixel avoided, the answers agree again
+    top = answer["grasps"][0]["pixel"]
+    opts = {"avoid": f"{top['x']:.1f},{top['y']:.1f}", "avoid_radius_m": 0.04}
+    r = httpx.post(zsrv.url + "/grasp", params={"top_k": 3, **opts}, files=files, timeout=60)
+    assert r.status_code == 200, r.text
+    away = zc.grasp("cam0", top_k=3, timeout=30, **opts)
+    _same(away, r.json())
+    assert all((g["pixel"]["x"], g["pixel"]["y"]) != (top["x"], top["y"]) for g in away["grasps"])
 
 
 def test_the_executor_client_asks_for_grasps_over_zenoh(zsrv, zc):
@@ -132,6 +140,8 @@ def _raw_error(session, payload: bytes, attachment: bytes | None = None) -> dict
     ({"camera_id": "cam0", "model": "nope"}, "unknown_model", "model"),
     ({"camera_id": "cam0", "execute": True}, "execute_disabled", "execute"),
     ({"camera_id": "cam0", "roi": "1,2,3"}, "invalid_roi", "roi"),
+    ({"camera_id": "cam0", "avoid": "1;2"}, "invalid_avoid", "avoid"),
+    ({"camera_id": "cam0", "avoid": "300,200", "avoid_radius_m": 0}, "invalid_parameter", "avoid_radius_m"),
     ([1, 2], "invalid_parameter", "payload"),
 ])
 def test_bad_options_get_the_http_error_body_naming_the_field(zc, payload, code, field):

@@ -53,6 +53,10 @@ def _register_grasp(bs) -> None:
                    help="clutter mode: drop N objects per round and clear the table (default 0: isolated objects)")
     g.add_argument("--rounds", type=int, default=10, help="clutter mode: rounds per method")
     g.add_argument("--max-failures", type=int, default=3, help="clutter mode: stop a round after K failures in a row")
+    g.add_argument("--avoid-failed", choices=["on", "off"], default="on",
+                   help="clutter mode: each request avoids (POST /grasp's avoid) the grasps that failed since the "
+                        "round's last success, as a cell controller would; off: the ablation, the same spot may be "
+                        "tried again")
     g.add_argument("--record", default=None, metavar="DIR",
                    help="write each trial as a recording DIR/<method>/trial<N>-<object>.mcap (frame, answer, plan, "
                         "status events; fsg.recording) and DIR/index.json; isolated trials, not --clutter")
@@ -176,7 +180,8 @@ def _grasp(args) -> int:
 
         clutter.run(methods, args.clutter, args.rounds, args.seed, args.max_failures, args.out,
                     args.json or str(Path(args.out) / "clutter_bench.json"), args.models, height_sigma=sigma,
-                    sensor=sensor, world=world, sigma_k=sigma_k)
+                    sensor=sensor, world=world, sigma_k=sigma_k,
+                    avoid_failed=getattr(args, "avoid_failed", "on") == "on")
         return 0
     grasp_bench.run(methods, args.trials, args.seed, args.objects, args.out, args.json, args.models, specs=specs,
                     height_sigma=sigma, sensor=sensor, world=world, record_dir=getattr(args, "record", None),

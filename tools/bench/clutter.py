@@ -33,14 +33,19 @@ def make_rounds(n_specs: int, objects: int, rounds: int, seed: int) -> list[tupl
 
 
 def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, timeout_s: float = 120.0,
-                draw=None) -> dict:
+                draw=None, avoid_failed: bool = True) -> dict:
     """One round on a `SimCell`: drop `specs`, pick until clear / K failures in a row / 2N + K attempts;
-    draw: the round's random world (fsg_tools.bench.grasp_bench.world_draw), else the layout's camera."""
+    draw: the round's random world (fsg_tools.bench.grasp_bench.world_draw), else the layout's camera;
+    avoid_failed: each request avoids the grasps that failed since the last success
+    (fsg.grasp_client.FailedGrasps), as a cell controller would."""
+    from fsg.grasp_client import FailedGrasps
+
     world = cell.world
     with cell.scene():
         world.remove_all()
         bodies = world.spawn(list(specs), np.random.default_rng(list(drop_seed)))
     n = len(bodies)
+    memory = FailedGrasps(avoid_failed)
     attempts, picked, fails_in_row, log = 0, 0, 0, []
     stop, seen_sensor = "", None
     while True:
@@ -60,7 +65,8 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
                                                  method.sensor)
         attempts += 1
         seen_sensor = frame.sensor
-        answer = cell.grasp_client.grasp(frame.rgb, frame.depth, camera, plane, model=method.model, top_k=1)
+        answer = cell.grasp_client.grasp(frame.rgb, frame.depth, camera, plane, model=method.model, top_k=1,
+                                         avoid=memory.param())
         ok, reason, obj = False, "no grasp", None
         if answer["grasps"]:
             plan = plan_from_grasp(answer["grasps"][0], method, cell.cell, answer.get("request_id"))
@@ -72,7 +78,11 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
                     ok = (final["state"] == "succeeded" and obj is not None and world.is_in_basket(obj["body_id"]))
                 reason = "" if ok else (final.get("reason") or final["state"])
         log.append({"attempt": attempts, "success": ok, "reason": reason,
-                    "object": obj["shape_id"] if obj else None})
+                    "object": obj["shape_id"] if obj else None, "avoided": len(memory)})
+        if ok:
+            memory.succeeded()
+        elif answer["grasps"]:
+            memory.failed(answer["grasps"][0])
         picked += ok
         fails_in_row = 0 if ok else fails_in_row + 1
     with cell.scene():
@@ -85,10 +95,11 @@ def clear_table(cell, specs, drop_seed, method: Method, max_failures: int = 3, t
 def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, max_failures: int = 3,
         out_dir: str = "bench-results", json_path: str | None = None, models_dir: str = "models",
         cell_factory=None, height_sigma: bool = True, sensor: str | None = None, world: str = "fixed",
-        sigma_k: float | None = None) -> dict:
+        sigma_k: float | None = None, avoid_failed: bool = True) -> dict:
     """Clutter clearing for `methods` on the same seeded rounds; writes Markdown + JSON
     (height_sigma=False: no method passes the height's sigma to the executor; sigma_k: the executor
-    hand's, None: as configured; sensor / world: the harder worlds, fsg_tools.bench.grasp_bench.bench_setup)."""
+    hand's, None: as configured; sensor / world: the harder worlds, fsg_tools.bench.grasp_bench.bench_setup;
+    avoid_failed=False: no memory of failed grasps, the ablation)."""
     from fsg.sim.objects import object_library
     from tqdm import tqdm
 
@@ -105,7 +116,8 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
             recs = []
             bar = tqdm(list(zip(plan, draws)), desc=f"bench clutter {key}", unit="round")
             for (idx, drop_seed), draw in bar:
-                recs.append(clear_table(cell, [specs[i] for i in idx], drop_seed, m, max_failures, draw=draw))
+                recs.append(clear_table(cell, [specs[i] for i in idx], drop_seed, m, max_failures, draw=draw,
+                                        avoid_failed=avoid_failed))
                 recs[-1]["shape_ids"] = [specs[i].shape_id for i in idx]
                 done = sum(r["in_basket"] for r in recs)
                 bar.set_postfix(cleared=f"{done}/{objects * len(recs)}")
@@ -121,6 +133,7 @@ def run(methods: list[str], objects: int = 5, rounds: int = 10, seed: int = 0, m
     plot(results, out / "clutter_bench.png", objects, setup)
     first = next(iter(results.values()))
     data = {"seed": seed, "objects_per_round": objects, "rounds": rounds, "max_failures": max_failures,
+            "avoid_failed": avoid_failed,
             "world": world, "sensor": sensor_used, "method_sensors": method_sensors,
             "clearance_rate": first["clearance_rate"], "success_rate": first["success_rate"], "hand": hand,
             "methods": results}

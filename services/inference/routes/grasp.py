@@ -178,6 +178,11 @@ def router(settings: Settings) -> APIRouter:
         execute: bool = Query(False, description="publish the top grasp as a GraspPlan on Zenoh fsg/<cell>/plans"),
         stream: str | None = Query(None, max_length=128, pattern=r"^[A-Za-z0-9_.\-]+$",
                                    description="stream id: enables the per-stream temporal depth filter"),
+        avoid: str | None = Query(None, max_length=1000,
+                                  description="'u,v;u,v': image pixels no answered grasp may lie near (up to 32), "
+                                              "e.g. the pixel of a grasp that just failed"),
+        avoid_radius_m: float = Query(0.03, gt=0, le=0.25,
+                                      description="radius (m on the table) of each avoided point's disc"),
     ):
         t_start = time.perf_counter()
         s = state.settings
@@ -193,7 +198,7 @@ def router(settings: Settings) -> APIRouter:
         state.metrics.queue_depth.set(state.admitted)
         try:
             req = GraspRequest(parts["rgb"].data, parts["depth"].data, parts["camera"].data, top_k, roi,
-                               overlay, execute, stream)
+                               overlay, execute, stream, avoid, avoid_radius_m)
             rid = request.scope.get("state", {}).get("request_id") or uuid.uuid4().hex
             work = functools.partial(_work, state, req, lm, rid, t_start)
             ctx = contextvars.copy_context()
