@@ -39,6 +39,20 @@ def test_architecture_numbers():
     assert architecture_summary("ggcnn2-rgbd")["filters"] == [16, 16, 32, 16]
 
 
+def test_filters_override_widens_the_trunk_and_its_card():
+    m = build_model("fsg", doconv=False, filters=(16, 32, 64, 32)).eval()
+    assert m.spec.filters == (16, 32, 64, 32) and m.heads["quality"].in_channels == 32
+    with torch.no_grad():
+        assert all(o.shape == (1, 1, 300, 300) for o in m(torch.randn(1, 4, 300, 300)))
+    a, base = architecture_summary("fsg", False, (16, 32, 64, 32)), architecture_summary("fsg", False)
+    assert a["filters"] == [16, 32, 64, 32] and a["params"] > base["params"]
+    assert a["gflop_300x300"] > base["gflop_300x300"] and "widened to 16/32/64/32" in a["description"]
+    assert "widened" not in base["description"]
+    for bad in ((16, 32, 64), (0, 32, 64, 16), (16, 32, 64, 1000)):
+        with pytest.raises(ValueError, match="filters"):
+            build_model("fsg", filters=bad)
+
+
 def test_doconv_equals_plain_conv_with_composed_kernel_and_folds_exactly():
     torch.manual_seed(0)
     layer = DOConv2d(3, 5, 5, padding=4, dilation=2)

@@ -291,3 +291,23 @@ def test_training_layout_is_channels_last_and_changes_only_rounding(tmp_path, mo
         want, got = trained.eval()(x), model(x.contiguous())
     for g, w in zip(got, want, strict=True):  # one map per head
         torch.testing.assert_close(g, w, rtol=1e-4, atol=1e-5)
+
+
+def test_a_run_with_wider_filters_exports_them_and_resumes_only_with_them(tmp_path):
+    samples = toy_samples(5, seed=4)
+    wide = dict(TOY, doconv=False, filters=(8, 16, 16, 24))
+    train(samples, TrainConfig(epochs=1, **wide), tmp_path, progress=False)
+    m = load_checkpoint(tmp_path / "best.pt")  # the checkpoint rebuilds the run's own trunk
+    assert m.spec.filters == (8, 16, 16, 24) and m.heads["quality"].in_channels == 24
+    with pytest.raises(ValueError, match="filters"):
+        train(samples, TrainConfig(epochs=2, **dict(wide, filters=None)), tmp_path, progress=False, resume=True)
+    again = train(samples, TrainConfig(epochs=2, **wide), tmp_path, progress=False, resume=True)
+    assert again["epochs"] == 2 and list(again["config"]["filters"]) == [8, 16, 16, 24]
+
+
+def test_train_cli_refuses_bad_filters_before_loading_data(tmp_path, capsys):
+    from fsg.cli import main
+
+    rc = main(["train", "--model", "fsg", "--data", str(tmp_path / "absent"), "--out", str(tmp_path / "o"),
+               "--filters", "16,32,x,16"])
+    assert rc == 2 and "--filters" in capsys.readouterr().err

@@ -92,6 +92,7 @@ def export_random_model(name: str, path: str | Path, seed: int = 0) -> Path:
 def load_checkpoint(path: str | Path) -> GGCNN2Net:
     """Model from a training checkpoint written by fsg.train.trainer (state dict + name)."""
     ck = torch.load(str(path), map_location="cpu", weights_only=False)
-    model = build_model(ck["model_name"], (ck.get("config") or {}).get("doconv"))
+    cfg = ck.get("config") or {}
+    model = build_model(ck["model_name"], cfg.get("doconv"), cfg.get("filters"))
     model.load_state_dict(ck["state_dict"])
     return model.eval()

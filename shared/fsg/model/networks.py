@@ -111,13 +111,23 @@ class GGCNN2Net(nn.Module):
         return tuple(out)
 
 
-def build_model(name: str, doconv: bool | None = None) -> GGCNN2Net:
-    """Build "fsg", "ggcnn2-rgbd" or "ggcnn2-depth" (fresh random weights); doconv overrides the
-    spec's DO-Conv choice (the A/B of FSG with plain convolutions)."""
+def run_spec(name: str, doconv: bool | None = None, filters: tuple[int, ...] | list[int] | None = None) -> ModelSpec:
+    """The spec of `name` with a run's overrides: doconv (the A/B of FSG with plain convolutions)
+    and filters (f0, f1, f2, f3 of the module docstring: a wider or narrower trunk)."""
     if name not in SPECS:
         raise ValueError(f"model name must be one of {list(SPECS)}, got {name!r}")
     spec = SPECS[name] if doconv is None else replace(SPECS[name], doconv=bool(doconv))
-    return GGCNN2Net(spec)
+    if filters is not None:
+        f = tuple(int(x) for x in filters)
+        if len(f) != 4 or any(x < 1 or x > 512 for x in f):
+            raise ValueError(f"filters must be 4 channel counts (f0, f1, f2, f3) of 1..512, got {list(filters)}")
+        spec = replace(spec, filters=f)
+    return spec
+
+
+def build_model(name: str, doconv: bool | None = None, filters: tuple[int, ...] | list[int] | None = None) -> GGCNN2Net:
+    """Build "fsg", "ggcnn2-rgbd" or "ggcnn2-depth" (fresh random weights), with `run_spec`'s overrides."""
+    return GGCNN2Net(run_spec(name, doconv, filters))
 
 
 def count_params(model: nn.Module) -> int:
@@ -152,18 +162,19 @@ def gflops(model: nn.Module, size: int = INPUT_SIZE) -> float:
     return total / 1e9
 
 
-def architecture_summary(name: str, doconv: bool | None = None) -> dict:
+def architecture_summary(name: str, doconv: bool | None = None, filters: tuple[int, ...] | None = None) -> dict:
     """Architecture block of the model card: layers, filters, params (inference), GFLOP at 300x300;
-    `doconv` as build_model (the run's choice; None: the spec's)."""
+    `doconv`, `filters` as build_model (the run's choices; None: the spec's)."""
     from .doconv import fold_doconv
 
-    spec = SPECS[name] if doconv is None else replace(SPECS[name], doconv=bool(doconv))
-    m = fold_doconv(build_model(name, doconv))
+    spec = run_spec(name, doconv, filters)
+    m = fold_doconv(build_model(name, doconv, filters))
     f0, f1, f2, f3 = spec.filters
     return {
         "family": "GG-CNN2",
         "description": spec.description + (", DO-Conv in training (folded for inference)" if spec.doconv
-                                           else ", plain convolutions"),
+                                           else ", plain convolutions")
+        + ("" if spec.filters == SPECS[name].filters else f", filters widened to {'/'.join(map(str, spec.filters))}"),
         "filters": list(spec.filters),
         "layers": [
             f"conv11x11 {spec.in_channels}->{f0}", f"conv5x5 {f0}->{f0}", "maxpool2",
@@ -174,6 +185,6 @@ def architecture_summary(name: str, doconv: bool | None = None) -> dict:
         ],
         "doconv_in_training": spec.doconv,
         "params": count_params(m),
-        "params_training": count_params(build_model(name, doconv)),
+        "params_training": count_params(build_model(name, doconv, filters)),
         "gflop_300x300": round(gflops(m), 3),
     }

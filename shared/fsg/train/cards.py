@@ -11,7 +11,8 @@ from fsg.postprocess import HEIGHT_SIGMA_ENCODING
 CARD_VERSION = "1"
 
 
-def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None, rgb_norm: str = "mean") -> dict:
+def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None, rgb_norm: str = "mean",
+              filters: tuple[int, ...] | None = None) -> dict:
     from fsg.model import architecture_summary
     from fsg.postprocess import DEFAULT_POSTPROCESS
 
@@ -22,7 +23,7 @@ def base_card(name: str, version: str = "1.0.0", doconv: bool | None = None, rgb
         "name": name,
         "version": version,
         "card_version": CARD_VERSION,
-        "architecture": architecture_summary(name, doconv),
+        "architecture": architecture_summary(name, doconv, filters),
         "input": input_spec(name, rgb_norm),
         "output": {
             "maps": list(spec.heads),

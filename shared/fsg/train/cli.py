@@ -21,8 +21,12 @@ def _train(args) -> int:
     from .recipe_args import config_from_args
     from .trainer import train
 
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:  # e.g. --filters that are not four channel counts
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     samples = load_samples_cached(args.data, args.format, args.limit, args.cache)
-    cfg = config_from_args(args)
     import shlex
 
     cmd = " ".join(shlex.quote(a) for a in ["fsg", *sys.argv[1:]])

@@ -41,6 +41,7 @@ fine-tune the checkpoint it starts from and the heads it trains (fsg.train.finet
     batch_size: int = 32
     lr: float = 3e-3
     doconv: bool | None = None  # None: the model's own choice (FSG: DO-Conv); False: plain convolutions
+    filters: tuple[int, int, int, int] | None = None  # None: the model's own (fsg.model.networks.SPECS); else f0..f3
     lr_schedule: str = "constant"  # "cosine": lr -> lr * lr_min_fraction over `epochs` (per epoch)
     lr_min_fraction: float = 0.05
     seed: int = 0

@@ -28,6 +28,9 @@ def add_recipe_args(p) -> None:
     p.add_argument("--no-bf16", action="store_true", help="= --autocast fp32")
     p.add_argument("--height-weight", type=float, default=1.0, help="weight of the height MSE in the loss (fsg)")
     p.add_argument("--no-doconv", action="store_true", help="train FSG with plain convolutions (A/B of DO-Conv)")
+    p.add_argument("--filters", default=None, metavar="F0,F1,F2,F3",
+                   help="the trunk's channel counts (GG-CNN2 layers 1-2, 3-4, the dilated 5-6, the upsampling "
+                        "7-8); default the model's own (fsg 16,32,64,16; ggcnn2-* 16,16,32,16); recorded in the card")
     p.add_argument("--no-photometric", action="store_true",
                    help="geometric augmentation only (no colour, light, noise or depth disturbance)")
     p.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant",
@@ -68,6 +71,19 @@ def bf16_choice(args) -> bool | None:
     return True if args.autocast == "bf16" else None
 
 
+def parse_filters(text: str | None) -> tuple[int, int, int, int] | None:
+    """--filters 'F0,F1,F2,F3' -> a tuple (None: the model's own); ValueError naming the option."""
+    if text is None:
+        return None
+    try:
+        f = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--filters: expected four integers F0,F1,F2,F3, got {text!r}") from None
+    if len(f) != 4 or any(x < 1 or x > 512 for x in f):
+        raise ValueError(f"--filters: expected four channel counts of 1..512, got {text!r}")
+    return f
+
+
 def config_from_args(args) -> TrainConfig:
     """The TrainConfig of `add_recipe_args`' options (and --model)."""
     from .config import TrainConfig
@@ -81,4 +97,5 @@ def config_from_args(args) -> TrainConfig:
                        glass_erase_see_through=args.glass_erase_see_through,
                        glass_erase_height=args.glass_erase_height,
                        rgb_drop_p=args.rgb_drop, rgb_norm=args.rgb_norm, doconv=False if args.no_doconv else None,
+                       filters=parse_filters(getattr(args, "filters", None)),
                        photometric=not args.no_photometric, init_from=args.init_from, train_heads=args.train_heads)

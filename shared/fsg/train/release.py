@@ -113,7 +113,7 @@ def release(cfg, train_dir, test_dir, models_dir="models", runs_dir="runs", trai
     real = np.stack([normalise_input(s.rgb if "r" in spec["channels"] else None, s.depth, spec)
                      for s in test_samples[:4]])
     par_r, par_x = check_parity(model, onnx_path, rnd), check_parity(model, onnx_path, real)
-    card = base_card(name, doconv=model.spec.doconv, rgb_norm=rgb_norm)  # the run's choices
+    card = base_card(name, doconv=model.spec.doconv, rgb_norm=rgb_norm, filters=model.spec.filters)  # the run's choices
     card["training"] = {
         "data": data_info(train_dir, test_dir, n_train_scenes, len(test_samples)),
         "hyperparameters": {k: v for k, v in summary["config"].items() if k != "model"},

@@ -262,7 +262,7 @@ def train(samples: list[GraspSample], cfg: TrainConfig, out_dir: str | Path, pro
     keep_freed_memory()  # no page faults on every step's activations (fsg.train.allocator)
     torch.set_num_threads(cfg.threads)
     set_seed(cfg.seed)
-    model = build_model(cfg.model, cfg.doconv)
+    model = build_model(cfg.model, cfg.doconv, cfg.filters)
     heads = parse_heads(cfg.train_heads, model.output_names)
     init = load_init_weights(model, cfg) if cfg.init_from else None
     model = model.to(memory_format=TRAIN_MEMORY_FORMAT)
