@@ -331,10 +331,11 @@ MAX_AVOID_POINTS = 32
 def parse_avoid(text: str | None, width: int, height: int) -> np.ndarray | None:
     """'u,v;u,v;...' (points to keep grasps away from, the uploaded image's pixels, e.g. the pixel
     of a grasp that just failed) -> (n, 2) float array; None or empty = none."""
-    if text is None or text.strip() == "":
+    body = (text or "").replace(" ", "").strip(";")
+    if body == "":
         return None
     pts = []
-    for i, item in enumerate(text.replace(" ", "").strip(";").split(";")):
+    for i, item in enumerate(body.split(";")):
         parts = item.split(",")
         try:
             if len(parts) != 2:

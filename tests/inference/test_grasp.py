@@ -130,6 +130,9 @@ def test_avoid_moves_the_answer_off_a_failed_grasp(client, scene):
            if math.hypot(g["pixel"]["x"] - top["x"], g["pixel"]["y"] - top["y"]) > r_px + 15]
     kept = [(g["pixel"]["x"], g["pixel"]["y"]) for g in again]
     assert [p for p in kept if p in far] == [p for p in far if p in kept]
+    # an empty list avoids nothing
+    blank = client.post("/grasp", files=files, params={"top_k": 5, "avoid": " ; "})
+    assert blank.status_code == 200 and blank.json()["grasps"] == gs
 
 
 def test_given_table_plane_is_used(client, scene):
