@@ -275,8 +275,8 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     maps = decode_outputs(outputs, card.output)
     T = np.asarray(cam.T_world_camera, dtype=np.float64) if cam.T_world_camera is not None else None
     try:
-        ranked = rank_grasps(maps, view, filled, plane, T, top_k=req.top_k, postprocess=card.postprocess,
-                             avoid=_avoid_zone(view, avoid_px, req.avoid_radius_m))
+        zone = _avoid_zone(view, avoid_px, req.avoid_radius_m)
+        ranked = rank_grasps(maps, view, filled, plane, T, top_k=req.top_k, postprocess=card.postprocess, avoid=zone)
     except GeometryError as exc:
         raise bad_input(f"no usable grasp geometry: {exc}", "depth", "geometry") from None
     grasps = [grasp_out(g) for g in ranked]
@@ -292,7 +292,7 @@ def run_grasp(req: GraspRequest, model: LoadedModel, *, request_id: str, max_pix
     if req.overlay:
         from .overlay import overlay_png_base64
 
-        overlay_b64 = overlay_png_base64(rgb, [g.model_dump() for g in grasps], view)
+        overlay_b64 = overlay_png_base64(rgb, [g.model_dump() for g in grasps], view, zone)
     t4 = time.perf_counter()
     timings = {"decode": (t1 - t0) * 1e3, "preprocess": (t2 - t1) * 1e3, "inference": (t3 - t2) * 1e3,
                "postprocess": (t4 - t3) * 1e3, "total": (t4 - t_start) * 1e3}

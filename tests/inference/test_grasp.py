@@ -130,6 +130,17 @@ def test_avoid_moves_the_answer_off_a_failed_grasp(client, scene):
            if math.hypot(g["pixel"]["x"] - top["x"], g["pixel"]["y"] - top["y"]) > r_px + 15]
     kept = [(g["pixel"]["x"], g["pixel"]["y"]) for g in again]
     assert [p for p in kept if p in far] == [p for p in far if p in kept]
+    # the overlay draws the avoided disc (magenta) around the avoided pixel, at its radius
+    def magenta(body):
+        img = cv2.imdecode(np.frombuffer(base64.b64decode(body["overlay_png_base64"]), np.uint8), cv2.IMREAD_COLOR)
+        ys, xs = np.nonzero((img[..., 0] > 150) & (img[..., 1] < 60) & (img[..., 2] > 150))
+        return np.hypot(xs - top["x"], ys - top["y"])
+
+    drawn = client.post("/grasp", files=files, params={"top_k": 5, "avoid": f"{top['x']:.1f},{top['y']:.1f}",
+                                                       "avoid_radius_m": radius_m, "overlay": "true"})
+    ring = magenta(drawn.json())
+    assert np.sum(np.abs(ring - r_px) < 3) > 50  # the circle
+    assert magenta(client.post("/grasp", files=files, params={"overlay": "true"}).json()).size == 0
     # an empty list avoids nothing
     blank = client.post("/grasp", files=files, params={"top_k": 5, "avoid": " ; "})
     assert blank.status_code == 200 and blank.json()["grasps"] == gs
