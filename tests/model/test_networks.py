@@ -46,8 +46,8 @@ def test_filters_override_widens_the_trunk_and_its_card():
         assert all(o.shape == (1, 1, 300, 300) for o in m(torch.randn(1, 4, 300, 300)))
     a, base = architecture_summary("fsg", False, (16, 32, 64, 32)), architecture_summary("fsg", False)
     assert a["filters"] == [16, 32, 64, 32] and a["params"] > base["params"]
-    assert a["gflop_300x300"] > base["gflop_300x300"] and "widened to 16/32/64/32" in a["description"]
-    assert "widened" not in base["description"]
+    assert a["gflop_300x300"] > base["gflop_300x300"] and "filters 16/32/64/32 (not the spec's)" in a["description"]
+    assert "not the spec" not in base["description"]
     for bad in ((16, 32, 64), (0, 32, 64, 16), (16, 32, 64, 1000)):
         with pytest.raises(ValueError, match="filters"):
             build_model("fsg", filters=bad)

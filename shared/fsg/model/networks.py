@@ -174,7 +174,7 @@ def architecture_summary(name: str, doconv: bool | None = None, filters: tuple[i
         "family": "GG-CNN2",
         "description": spec.description + (", DO-Conv in training (folded for inference)" if spec.doconv
                                            else ", plain convolutions")
-        + ("" if spec.filters == SPECS[name].filters else f", filters widened to {'/'.join(map(str, spec.filters))}"),
+        + ("" if spec.filters == SPECS[name].filters else f", filters {'/'.join(map(str, spec.filters))} (not the spec's)"),
         "filters": list(spec.filters),
         "layers": [
             f"conv11x11 {spec.in_channels}->{f0}", f"conv5x5 {f0}->{f0}", "maxpool2",
