@@ -24,6 +24,7 @@ import struct
 
 import cv2
 import numpy as np
+from fsg.grasp_query import MAX_AVOID_POINTS
 from fsg.schemas import CameraInfo
 from pydantic import ValidationError
 
@@ -323,9 +324,6 @@ def parse_roi(text: str | None, width: int, height: int, size: int) -> tuple[int
                         "roi", "roi_outside")
     return x0, y0
 
-
-#: At most this many avoided points per request (`avoid`).
-MAX_AVOID_POINTS = 32
 
 
 def parse_avoid(text: str | None, width: int, height: int) -> np.ndarray | None:

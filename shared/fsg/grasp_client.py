@@ -20,10 +20,10 @@ import httpx
 import numpy as np
 
 from .geometry import PinholeCamera, TablePlane
+from .grasp_query import MAX_AVOID_POINTS
 
 RGB_FORMATS = ("png", "npy")
-#: The service's limit on avoided points per request (fsg_inference.decode.MAX_AVOID_POINTS).
-MAX_AVOID_POINTS = 32
+
 DEPTH_FORMATS = ("npy", "npy16", "png")
 
 

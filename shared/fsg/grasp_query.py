@@ -41,6 +41,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from . import keys
 
 Id = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.\-]+$")]
+#: At most this many avoided points per request (the `avoid` option; parsed by fsg_inference.decode).
+MAX_AVOID_POINTS = 32
 FRAME_MAGIC = b"FSGF"  # fsg.frames.MAGIC: a payload starting with it is a frame
 
 
